@@ -1,0 +1,182 @@
+"""One TD3/DDPG update with switches; the losses are pure functions so tests hit them directly.
+
+TD3 = twin critics (min of the target critics), target policy smoothing, delayed actor/target
+updates. DDPG = one critic, no smoothing, actor every step. Both: obs/goal normalisation, TD
+targets clipped to the return range [-1/(1-gamma), 0], optional action-L2 term in the actor loss.
+"""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from .config import AgentConfig, Learner
+from .envs import EnvSpec
+from .networks import Actor, Critics
+from .normalizer import Normalizer
+
+
+def smoothed_target_action(pi_next: torch.Tensor, noise_std: float, noise_clip: float, gen=None) -> torch.Tensor:
+    """TD3 target policy smoothing: ``clip(pi'(s') + clip(N(0, std), -c, c), -1, 1)``."""
+    if noise_std <= 0:
+        return pi_next
+    noise = torch.randn(pi_next.shape, generator=gen, device=pi_next.device) * noise_std
+    return (pi_next + noise.clamp(-noise_clip, noise_clip)).clamp(-1.0, 1.0)
+
+
+def td_target(reward: torch.Tensor, q_next: torch.Tensor, gamma: float, clip_return: bool = True) -> torch.Tensor:
+    """``r + gamma * min_i Q'_i(s', a~)`` over the leading critic axis of ``q_next`` (n, B).
+
+    With ``clip_return`` the target is clipped to [-1/(1-gamma), 0], the range of returns of
+    rewards in [-1, 0].
+    """
+    y = reward + gamma * q_next.min(0).values
+    if clip_return:
+        y = y.clamp(-1.0 / (1.0 - gamma), 0.0)
+    return y
+
+
+def actor_loss(q_pi: torch.Tensor, pi: torch.Tensor, action_l2: float) -> torch.Tensor:
+    """``-mean Q1(s, pi(s)) + lambda * mean(pi(s)^2)`` (eq. 17); gradient of the second term is
+    ``2 * lambda * pi / numel``."""
+    loss = -q_pi.mean()
+    if action_l2:
+        loss = loss + action_l2 * pi.pow(2).mean()
+    return loss
+
+
+def resolve_device(name: str) -> torch.device:
+    name = getattr(name, "value", name)
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if name == "cuda" and not torch.cuda.is_available():
+        raise ValueError("device=cuda but no CUDA device is available: use device=cpu or device=auto")
+    return torch.device(name)
+
+
+def _adam(params, lr, weight_decay=0.0):
+    try:
+        return torch.optim.Adam(params, lr=lr, weight_decay=weight_decay, fused=True)
+    except (RuntimeError, TypeError):
+        return torch.optim.Adam(params, lr=lr, weight_decay=weight_decay, foreach=True)
+
+
+class Agent:
+    """Networks, normalisers and optimisers of one off-policy actor-critic learner."""
+
+    def __init__(self, cfg: AgentConfig, spec: EnvSpec, device: torch.device, action_l2: float = 0.0, seed: int = 0):
+        self.cfg, self.spec, self.device = cfg, spec, device
+        self.td3 = Learner(cfg.learner) == Learner.td3
+        self.action_l2 = action_l2
+        inp = spec.obs_dim + spec.goal_dim
+        torch.manual_seed(seed)
+        self.actor = Actor(inp, spec.act_dim, cfg.hidden, cfg.layers).to(device)
+        self.critic = Critics(inp, spec.act_dim, cfg.hidden, cfg.layers, n=2 if self.td3 else 1).to(device)
+        self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
+        self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
+        self.actor_opt = _adam(self.actor.parameters(), cfg.lr_actor)
+        self.critic_opt = _adam(self.critic.parameters(), cfg.lr_critic, cfg.weight_decay)
+        self.o_norm = Normalizer(spec.obs_dim, cfg.norm_eps, cfg.norm_clip)
+        self.g_norm = Normalizer(spec.goal_dim, cfg.norm_eps, cfg.norm_clip)
+        self.gen = torch.Generator(device=device)
+        self.gen.manual_seed(seed)
+        self.updates = 0
+
+    # -- inputs ---------------------------------------------------------------------------------
+    def update_normalizers(self, ep: dict[str, np.ndarray]) -> None:
+        c = self.cfg.obs_clip
+        self.o_norm.update(np.clip(ep["observation"], -c, c))
+        # Relabelled goals are achieved goals, so both feed the goal statistics.
+        self.g_norm.update(np.concatenate([ep["desired_goal"].reshape(-1, self.spec.goal_dim),
+                                           ep["achieved_goal"].reshape(-1, self.spec.goal_dim)]))
+
+    def inputs(self, obs: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
+        c = self.cfg.obs_clip
+        return torch.cat([self.o_norm.normalize_t(obs.clamp(-c, c)), self.g_norm.normalize_t(goal.clamp(-c, c))], -1)
+
+    # -- acting ---------------------------------------------------------------------------------
+    @torch.no_grad()
+    def act(self, obs: np.ndarray, goal: np.ndarray, rng: np.random.Generator | None = None) -> np.ndarray:
+        """Deterministic action; with ``rng``, add Gaussian noise and random actions (exploration)."""
+        x = self.inputs(torch.as_tensor(obs, dtype=torch.float32, device=self.device),
+                        torch.as_tensor(goal, dtype=torch.float32, device=self.device))
+        a = self.actor(x).cpu().numpy()
+        if rng is not None:
+            a = np.clip(a + self.cfg.expl_noise * rng.standard_normal(a.shape), -1.0, 1.0)
+            rand = rng.uniform(-1.0, 1.0, a.shape)
+            a = np.where(rng.random((a.shape[0], 1)) < self.cfg.random_eps, rand, a)
+        return a.astype(np.float32)
+
+    # -- learning -------------------------------------------------------------------------------
+    def critic_loss(self, b: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict]:
+        """Squared TD error of every critic against the shared target. Subclasses add terms."""
+        x, x2 = self.inputs(b["obs"], b["goal"]), self.inputs(b["next_obs"], b["goal"])
+        with torch.no_grad():
+            a2 = self.actor_target(x2)
+            if self.td3:
+                a2 = smoothed_target_action(a2, self.cfg.target_noise, self.cfg.target_noise_clip, self.gen)
+            y = td_target(b["reward"], self.critic_target(x2, a2), self.cfg.gamma, self.cfg.clip_return)
+        q = self.critic(x, b["action"])
+        td = y.unsqueeze(0) - q
+        w = b.get("weights")
+        per_sample = td.pow(2).sum(0)  # sum over critics: each critic fits y
+        loss = (per_sample * w).mean() if w is not None else per_sample.mean()
+        return loss, {"q": q[0].detach(), "td_error": td[0].detach(), "x": x}
+
+    def update(self, b: dict[str, torch.Tensor]) -> dict:
+        """One gradient step of the critics, and of the actor and targets every ``policy_delay``."""
+        loss_c, aux = self.critic_loss(b)
+        self.critic_opt.zero_grad(set_to_none=True)
+        loss_c.backward()
+        self.critic_opt.step()
+        self.updates += 1
+        info = {"critic_loss": loss_c.detach(), "q_mean": aux["q"].mean(), "td_error": aux["td_error"]}
+        if not self.td3 or self.updates % self.cfg.policy_delay == 0:
+            x = aux["x"].detach()
+            pi = self.actor(x)
+            loss_a = actor_loss(self.critic.q1(x, pi), pi, self.action_l2)
+            self.actor_opt.zero_grad(set_to_none=True)
+            loss_a.backward()
+            self.actor_opt.step()
+            self.soft_update()
+            info["actor_loss"] = loss_a.detach()
+        return info
+
+    @torch.no_grad()
+    def soft_update(self) -> None:
+        tau = self.cfg.tau
+        for online, target in ((self.actor, self.actor_target), (self.critic, self.critic_target)):
+            tp, op = list(target.parameters()), list(online.parameters())
+            torch._foreach_lerp_(tp, op, tau)
+
+    # -- state ----------------------------------------------------------------------------------
+    def state_dict(self) -> dict:
+        return {
+            "actor": self.actor.state_dict(), "critic": self.critic.state_dict(),
+            "actor_target": self.actor_target.state_dict(), "critic_target": self.critic_target.state_dict(),
+            "actor_opt": self.actor_opt.state_dict(), "critic_opt": self.critic_opt.state_dict(),
+            "o_norm": self.o_norm.state_dict(), "g_norm": self.g_norm.state_dict(),
+            "gen": self.gen.get_state(), "updates": self.updates,
+        }
+
+    def load_state_dict(self, d: dict) -> None:
+        for k in ("actor", "critic", "actor_target", "critic_target", "actor_opt", "critic_opt"):
+            getattr(self, k).load_state_dict(d[k])
+        self.o_norm.load_state_dict(d["o_norm"])
+        self.g_norm.load_state_dict(d["g_norm"])
+        self.gen.set_state(d["gen"])
+        self.updates = int(d["updates"])
+
+    def policy_state(self) -> dict:
+        """What ``caher.policy.load`` needs: actor weights, normaliser statistics, shapes."""
+        return {
+            "format": "caher-policy-v1",
+            "actor": {k: v.detach().cpu() for k, v in self.actor.state_dict().items()},
+            "o_norm": self.o_norm.state_dict(), "g_norm": self.g_norm.state_dict(),
+            "obs_clip": float(self.cfg.obs_clip),
+            "obs_dim": self.spec.obs_dim, "goal_dim": self.spec.goal_dim, "act_dim": self.spec.act_dim,
+            "hidden": self.cfg.hidden, "layers": self.cfg.layers, "env_id": self.spec.env_id,
+        }

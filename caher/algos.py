@@ -1,0 +1,115 @@
+"""What the trainer drives: an algorithm = agent + replay (+ demos, + prioritiser).
+
+Every algorithm offers the same small interface (``act``, ``observe``, ``train``, ``end_epoch``,
+``state_dict``/``load_state_dict``, ``policy_state``), so the trainer, evaluator and logger are
+shared. ``build`` picks the implementation named by ``cfg.impl``: the core off-policy learner here,
+or a baseline's few overrides from ``baselines/``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from .agent import Agent
+from .buffers import EpisodeStore, Replay, to_torch
+from .config import Config
+from .envs import EnvSpec
+
+
+class OffPolicy:
+    """TD3/DDPG + HER (+ demos, + curiosity, + lambda_h, + action loss), all by config switches."""
+
+    agent_cls = Agent
+    replay_cls = Replay
+
+    def __init__(self, cfg: Config, spec: EnvSpec, reward_fn, device: torch.device, demos: dict | None = None):
+        self.cfg, self.spec, self.device = cfg, spec, device
+        self.rng = np.random.default_rng(cfg.seed + 12345)
+        self.agent = self.agent_cls(cfg.agent, spec, device, action_l2=cfg.actor.action_l2, seed=cfg.seed)
+        self.store = EpisodeStore(spec, cfg.replay.capacity)
+        self.demo_store = None
+        if demos is not None:
+            n = demos["action"].shape[0]
+            self.demo_store = EpisodeStore(spec, n * spec.horizon)
+            self.demo_store.add(demos)
+            self.agent.update_normalizers(demos)
+        self.prioritiser = self.make_prioritiser()
+        if self.prioritiser is not None and self.demo_store is not None:
+            self.prioritiser.insert("demo", np.arange(self.demo_store.size), self.demo_store)
+        self.replay = self.make_replay(reward_fn)
+
+    def make_prioritiser(self):
+        if not self.cfg.caher.curiosity:
+            return None
+        from .density import CuriosityPrioritiser
+
+        c = self.cfg.caher
+        return CuriosityPrioritiser(c.density_model, c.n_components, c.max_fit_trajectories, seed=self.cfg.seed)
+
+    def make_replay(self, reward_fn):
+        r, c = self.cfg.replay, self.cfg.caher
+        return self.replay_cls(self.store, reward_fn, her=r.her, relabel_prob=r.relabel_prob, lambda_h=c.lambda_h,
+                               demo_store=self.demo_store, ratio=self.cfg.demos.ratio, prioritiser=self.prioritiser)
+
+    # -- interface used by the trainer ---------------------------------------------------------
+    def act(self, obs, ag, goal, explore: bool, rng: np.random.Generator | None = None):
+        return self.agent.act(obs, goal, rng if explore else None)
+
+    def observe(self, ep: dict[str, np.ndarray]) -> None:
+        slots = self.store.add(ep)
+        self.agent.update_normalizers(ep)
+        if self.prioritiser is not None:
+            self.prioritiser.insert("agent", slots, self.store)
+
+    def train(self, n_updates: int) -> dict[str, float]:
+        sums: dict[str, torch.Tensor] = {}
+        counts: dict[str, int] = {}
+        for _ in range(n_updates):
+            batch = self.replay.sample(self.cfg.agent.batch_size, self.rng)
+            info = self.agent.update(to_torch(batch, self.device))
+            self.replay.after_update(batch, info)
+            for k in ("critic_loss", "actor_loss", "q_mean"):
+                if k in info:
+                    sums[k] = sums.get(k, 0.0) + info[k]
+                    counts[k] = counts.get(k, 0) + 1
+        return {k: float(v) / counts[k] for k, v in sums.items()}
+
+    def end_epoch(self) -> dict[str, float]:
+        """Once per epoch: refit the density model (curiosity) on the stored trajectories."""
+        if self.prioritiser is None:
+            return {}
+        return self.prioritiser.refit({"agent": self.store, "demo": self.demo_store})
+
+    def state_dict(self) -> dict:
+        d = {"agent": self.agent.state_dict(), "store": self.store.state_dict(), "rng": self.rng.bit_generator.state}
+        if self.prioritiser is not None:
+            d["prioritiser"] = self.prioritiser.state_dict()
+        return d
+
+    def load_state_dict(self, d: dict) -> None:
+        self.agent.load_state_dict(d["agent"])
+        self.store.load_state_dict(d["store"])
+        self.rng.bit_generator.state = d["rng"]
+        if self.prioritiser is not None and "prioritiser" in d:
+            self.prioritiser.load_state_dict(d["prioritiser"], {"agent": self.store, "demo": self.demo_store})
+
+    def policy_state(self) -> dict:
+        return self.agent.policy_state()
+
+
+IMPLS = {
+    "core": "caher.algos:OffPolicy",
+    "ddpgfd": "baselines.ddpgfd:DDPGfD",
+    "gail": "baselines.gail:GAIL",
+}
+
+
+def build(cfg: Config, spec: EnvSpec, reward_fn, device: torch.device, demos: dict | None = None):
+    name = cfg.impl
+    if name not in IMPLS:
+        raise ValueError(f"impl={name!r} is unknown: use one of {', '.join(IMPLS)}")
+    import importlib
+
+    mod, cls = IMPLS[name].split(":")
+    return getattr(importlib.import_module(mod), cls)(cfg, spec, reward_fn, device, demos)

@@ -1,0 +1,178 @@
+"""Episode storage and the one sampling interface every algorithm uses.
+
+``EpisodeStore`` keeps whole fixed-length episodes (a ring, capacity counted in transitions).
+``sample_transitions`` draws (episode, step) pairs - uniformly or by per-episode probabilities -
+and applies HER. ``Replay`` mixes the agent store and an optional demo store at an exact ratio.
+"""
+
+from __future__ import annotations
+
+from fractions import Fraction
+
+import numpy as np
+import torch
+
+from .envs import EnvSpec
+from .her import future_indices, hindsight_rewards, relabel_goals
+
+
+class EpisodeStore:
+    """Ring buffer of episodes: ``obs``/``ag`` (E, T+1, .), ``g`` (E, T, goal_dim), ``act`` (E, T, .)."""
+
+    def __init__(self, spec: EnvSpec, capacity_transitions: int):
+        self.spec = spec
+        self.T = spec.horizon
+        self.max_episodes = max(1, capacity_transitions // self.T)
+        E, T = self.max_episodes, self.T
+        self.obs = np.zeros((E, T + 1, spec.obs_dim), np.float32)
+        self.ag = np.zeros((E, T + 1, spec.goal_dim), np.float32)
+        self.g = np.zeros((E, T, spec.goal_dim), np.float32)
+        self.act = np.zeros((E, T, spec.act_dim), np.float32)
+        self.size = 0  # episodes stored
+        self.next = 0  # ring position
+        self.added = 0  # episodes ever added
+
+    def add(self, ep: dict[str, np.ndarray]) -> np.ndarray:
+        """Store episodes (dict as returned by ``EpisodeBatch.rollout``); returns their slots."""
+        k = ep["action"].shape[0]
+        idx = (self.next + np.arange(k)) % self.max_episodes
+        self.obs[idx] = ep["observation"]
+        self.ag[idx] = ep["achieved_goal"]
+        self.g[idx] = ep["desired_goal"][:, : self.T]
+        self.act[idx] = ep["action"]
+        self.next = int((self.next + k) % self.max_episodes)
+        self.size = int(min(self.size + k, self.max_episodes))
+        self.added += k
+        return idx
+
+    @property
+    def transitions(self) -> int:
+        return self.size * self.T
+
+    def state_dict(self) -> dict:
+        n = self.size
+        return {
+            "obs": torch.from_numpy(self.obs[:n].copy()),
+            "ag": torch.from_numpy(self.ag[:n].copy()),
+            "g": torch.from_numpy(self.g[:n].copy()),
+            "act": torch.from_numpy(self.act[:n].copy()),
+            "size": self.size,
+            "next": self.next,
+            "added": self.added,
+        }
+
+    def load_state_dict(self, d: dict) -> None:
+        n = int(d["size"])
+        for name in ("obs", "ag", "g", "act"):
+            getattr(self, name)[:n] = d[name].numpy()
+        self.size, self.next, self.added = n, int(d["next"]), int(d["added"])
+
+
+def sample_transitions(
+    store: EpisodeStore,
+    n: int,
+    rng: np.random.Generator,
+    reward_fn,
+    her: bool = True,
+    relabel_prob: float = 0.8,
+    lambda_h: float = 1.0,
+    episode_probs: np.ndarray | None = None,
+) -> dict[str, np.ndarray]:
+    """Draw ``n`` transitions: episode uniformly or by ``episode_probs``, step uniformly, then HER.
+
+    Returned arrays: ``obs``, ``goal``, ``action``, ``reward``, ``next_obs``, ``relabelled`` (bool),
+    ``ep`` and ``t`` (where each came from).
+    """
+    T = store.T
+    if episode_probs is None:
+        ep = rng.integers(0, store.size, n)
+    else:
+        ep = rng.choice(store.size, size=n, p=episode_probs)
+    t = rng.integers(0, T, n)
+    goal = store.g[ep, t]
+    if her:
+        mask, ft = future_indices(rng, t, T, relabel_prob)
+        goal = relabel_goals(goal, store.ag[ep, ft], mask)
+    else:
+        mask = np.zeros(n, bool)
+    reward = hindsight_rewards(reward_fn, store.ag[ep, t + 1], goal, mask, lambda_h)
+    return {
+        "obs": store.obs[ep, t],
+        "goal": goal,
+        "action": store.act[ep, t],
+        "reward": reward,
+        "next_obs": store.obs[ep, t + 1],
+        "relabelled": mask,
+        "ep": ep,
+        "t": t,
+    }
+
+
+def parse_ratio(ratio: str) -> Fraction:
+    """``"d:a"`` -> the demo share d/(d+a) of each batch. ``"1:0"`` is demos only."""
+    try:
+        d, a = (int(x) for x in str(ratio).split(":"))
+        if d < 0 or a < 0 or d + a == 0:
+            raise ValueError
+    except ValueError:
+        raise ValueError(f"demos.ratio={ratio!r} is not of the form 'demo:agent' with non-negative integers, e.g. demos.ratio=1:1") from None
+    return Fraction(d, d + a)
+
+
+def split_batch(batch_size: int, ratio: str) -> tuple[int, int]:
+    """Exact (demo, agent) counts per batch for a ``"d:a"`` ratio (demo count rounded down)."""
+    share = parse_ratio(ratio)
+    n_demo = int(batch_size * share)
+    return n_demo, batch_size - n_demo
+
+
+class Replay:
+    """Agent store R plus optional demo store D behind one ``sample(batch_size)``.
+
+    Each batch holds exactly ``split_batch(batch_size, ratio)`` demo/agent transitions (demo
+    transitions first, marked by ``is_demo``). Both are relabelled by the same HER rule; per-store
+    episode probabilities come from ``prioritiser`` (e.g. curiosity) when set.
+    """
+
+    def __init__(self, store: EpisodeStore, reward_fn, *, her=True, relabel_prob=0.8, lambda_h=1.0,
+                 demo_store: EpisodeStore | None = None, ratio: str = "1:1", prioritiser=None):
+        self.store, self.demo_store = store, demo_store
+        self.reward_fn = reward_fn
+        self.her, self.relabel_prob, self.lambda_h = her, relabel_prob, lambda_h
+        self.ratio = ratio
+        self.prioritiser = prioritiser
+        if demo_store is not None:
+            parse_ratio(ratio)
+
+    def _sample(self, store, n, rng, which):
+        probs = self.prioritiser.probs(which) if self.prioritiser is not None else None
+        return sample_transitions(store, n, rng, self.reward_fn, self.her, self.relabel_prob, self.lambda_h, probs)
+
+    def sample(self, batch_size: int, rng: np.random.Generator) -> dict[str, np.ndarray]:
+        if self.demo_store is None or self.demo_store.size == 0:
+            b = self._sample(self.store, batch_size, rng, "agent")
+            b["is_demo"] = np.zeros(batch_size, bool)
+            return b
+        n_demo, n_agent = split_batch(batch_size, self.ratio)
+        if self.store.size == 0:
+            n_demo, n_agent = batch_size, 0
+        parts = []
+        if n_demo:
+            parts.append(self._sample(self.demo_store, n_demo, rng, "demo"))
+        if n_agent:
+            parts.append(self._sample(self.store, n_agent, rng, "agent"))
+        out = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+        out["is_demo"] = np.arange(batch_size) < n_demo
+        return out
+
+    def after_update(self, batch: dict, info: dict) -> None:
+        """Hook for samplers that learn from the update (prioritised replay); no-op here."""
+
+
+def to_torch(batch: dict[str, np.ndarray], device: torch.device) -> dict[str, torch.Tensor]:
+    keys = ("obs", "goal", "action", "reward", "next_obs")
+    out = {k: torch.as_tensor(batch[k], device=device) for k in keys}
+    for k in batch:
+        if k not in out and k.startswith(("n_", "weight")):
+            out[k] = torch.as_tensor(batch[k], device=device)
+    return out

@@ -1,0 +1,149 @@
+"""Typed configuration: every run is fully described by one :class:`Config`.
+
+The dataclasses are registered with Hydra's ConfigStore by :func:`register`, so an unknown key or a
+value of the wrong type fails at start-up. Algorithm presets live in ``experiments/conf/algo/*.yaml``
+and only set fields defined here.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import Enum
+from typing import Any, Optional
+
+from omegaconf import MISSING
+
+
+class Device(str, Enum):
+    auto = "auto"
+    cpu = "cpu"
+    cuda = "cuda"
+
+
+class Learner(str, Enum):
+    td3 = "td3"
+    ddpg = "ddpg"
+    ppo = "ppo"  # on-policy learner used by GAIL
+
+
+class Quality(str, Enum):
+    high = "high"
+    low = "low"
+
+
+@dataclass
+class TaskConfig:
+    """Which goal env to train on. ``name`` is a short alias; ``env_id`` is what is built."""
+
+    name: str = "push"
+    env_id: str = "FetchPush-v4"
+    max_episode_steps: int = 50
+
+
+@dataclass
+class ReplayConfig:
+    capacity: int = 100_000  # in transitions
+    her: bool = True  # HER 'future' relabelling
+    relabel_prob: float = 0.8  # = 1 - 1/(1+k) with k = 4
+    # Trajectory prioritisation: "uniform" or "curiosity" (rank of complementary GMM density).
+    prioritisation: str = "uniform"
+
+
+@dataclass
+class CaherConfig:
+    """The CAHER parts of the method (see issue 4)."""
+
+    curiosity: bool = False  # rank-based trajectory sampling by complementary density
+    lambda_h: float = 1.0  # hindsight reward weight; 1.0 = plain HER, paper uses 0.5
+    density_model: str = "bayesian"  # "bayesian" (BayesianGaussianMixture) or "gmm" (GaussianMixture)
+    n_components: int = 3
+    max_fit_trajectories: int = 2000  # cap on trajectories used per refit (subsampled)
+
+
+@dataclass
+class ActorConfig:
+    action_l2: float = 0.0  # lambda of the action loss, lambda * mean(pi(s)^2)
+
+
+@dataclass
+class AgentConfig:
+    learner: Learner = Learner.td3
+    hidden: int = 256
+    layers: int = 3
+    lr_actor: float = 1e-3
+    lr_critic: float = 1e-3
+    gamma: float = 0.98
+    batch_size: int = 256
+    tau: float = 0.05  # polyak step: target <- tau * online + (1 - tau) * target
+    policy_delay: int = 2  # TD3: actor and targets updated every `policy_delay` critic updates
+    target_noise: float = 0.2  # TD3 target policy smoothing std
+    target_noise_clip: float = 0.5
+    clip_return: bool = True  # clip TD targets to [-1/(1-gamma), 0]
+    expl_noise: float = 0.2  # Gaussian exploration noise std (actions in [-1, 1])
+    random_eps: float = 0.3  # probability of a uniformly random action while collecting
+    norm_clip: float = 5.0
+    norm_eps: float = 0.01
+    obs_clip: float = 200.0
+    weight_decay: float = 0.0  # L2 regularisation of the critic (DDPGfD uses it)
+
+
+@dataclass
+class DemoConfig:
+    """Demonstrations (issue 3). ``count: 0`` means no demos."""
+
+    count: int = 0
+    quality: Quality = Quality.high
+    ratio: str = "1:1"  # demo:agent transitions per batch
+    path: Optional[str] = None  # explicit dataset file; must exist
+    data_dir: str = "${oc.env:CAHER_DATA,data}"  # cache for standard sets
+
+
+@dataclass
+class TrainConfig:
+    epochs: int = 20
+    episodes_per_epoch: int = 100
+    n_envs: int = 2  # episodes collected side by side per cycle
+    updates_per_cycle: int = 40  # gradient updates after each cycle of n_envs episodes
+    eval_episodes: int = 10
+    ema_beta: float = 0.9  # eq. 20 of the paper
+    checkpoint_every: int = 1  # epochs
+    progress: bool = True
+    torch_threads: int = 0  # 0: leave torch's default
+
+
+@dataclass
+class MlflowConfig:
+    enabled: bool = True
+    tracking_uri: str = "sqlite:///mlruns.db"
+    experiment: str = "caher"
+    run_name: Optional[str] = None
+
+
+@dataclass
+class Config:
+    algo: str = MISSING  # name of the preset in experiments/conf/algo
+    impl: str = "core"  # implementation: core | ddpgfd | gail (see caher/algos.py)
+    task: TaskConfig = field(default_factory=TaskConfig)
+    seed: int = 0
+    device: Device = Device.auto
+    agent: AgentConfig = field(default_factory=AgentConfig)
+    actor: ActorConfig = field(default_factory=ActorConfig)
+    replay: ReplayConfig = field(default_factory=ReplayConfig)
+    caher: CaherConfig = field(default_factory=CaherConfig)
+    demos: DemoConfig = field(default_factory=DemoConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
+    mlflow: MlflowConfig = field(default_factory=MlflowConfig)
+    # Baseline-specific settings live under `extra` so the core schema stays small; each baseline
+    # validates its own keys (see baselines/).
+    extra: dict[str, Any] = field(default_factory=dict)
+    resume: Optional[str] = None  # run dir of a run to continue
+    run_dir: Optional[str] = None  # set by the app to Hydra's run dir; else ./runs/<time>
+
+
+def register() -> None:
+    """Register the schema with Hydra's ConfigStore (idempotent)."""
+    from hydra.core.config_store import ConfigStore
+
+    cs = ConfigStore.instance()
+    cs.store(name="schema", node=Config)
+    cs.store(group="task", name="schema_task", node=TaskConfig)

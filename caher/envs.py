@@ -1,0 +1,155 @@
+"""Goal-env factory and a lock-step batch of episodes.
+
+Only the env's own vectorised ``compute_reward`` is used as reward (sparse 0/-1 at 5 cm).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import gymnasium as gym
+import numpy as np
+
+TASKS = {
+    "push": "FetchPush-v4",
+    "pick_and_place": "FetchPickAndPlace-v4",
+    "reach": "FetchReach-v4",
+    "slide": "FetchSlide-v4",
+}
+
+
+def _register() -> None:
+    import gymnasium_robotics
+
+    gym.register_envs(gymnasium_robotics)
+
+
+def make_env(env_id: str, max_episode_steps: int | None = None) -> gym.Env:
+    """Build a gymnasium-robotics goal env by id (e.g. ``FetchPush-v4``)."""
+    _register()
+    try:
+        spec = gym.spec(env_id)
+    except gym.error.Error as e:
+        raise ValueError(
+            f"unknown env id {env_id!r}: use task=push|pick_and_place|reach or a gymnasium-robotics "
+            f"goal env id such as task.env_id=FetchPush-v4 ({e})"
+        ) from None
+    kwargs = {}
+    if max_episode_steps is not None:
+        kwargs["max_episode_steps"] = max_episode_steps
+    env = gym.make(spec, **kwargs)
+    if not isinstance(env.observation_space, gym.spaces.Dict) or "desired_goal" not in env.observation_space.spaces:
+        raise ValueError(f"{env_id} is not a goal env (needs observation/achieved_goal/desired_goal)")
+    return env
+
+
+@dataclass(frozen=True)
+class EnvSpec:
+    """Shapes and the reward function of a goal env, enough to build buffers and networks."""
+
+    env_id: str
+    obs_dim: int
+    goal_dim: int
+    act_dim: int
+    horizon: int
+
+    @staticmethod
+    def of(env: gym.Env) -> "EnvSpec":
+        sp = env.observation_space.spaces
+        return EnvSpec(
+            env_id=env.spec.id,
+            obs_dim=sp["observation"].shape[0],
+            goal_dim=sp["desired_goal"].shape[0],
+            act_dim=env.action_space.shape[0],
+            horizon=env.spec.max_episode_steps,
+        )
+
+
+def reward_fn(env: gym.Env):
+    """The env's vectorised ``compute_reward(achieved, desired, info)`` as ``f(ag, g) -> r``."""
+    compute = env.unwrapped.compute_reward
+
+    def f(achieved: np.ndarray, desired: np.ndarray) -> np.ndarray:
+        return np.asarray(compute(achieved, desired, None), dtype=np.float32)
+
+    return f
+
+
+def success_fn(env: gym.Env):
+    """1.0 where the goal is reached, from the same reward (0 means success in Fetch)."""
+    r = reward_fn(env)
+    return lambda ag, g: (r(ag, g) == 0.0).astype(np.float32)
+
+
+class EpisodeBatch:
+    """``n`` envs stepped in lock step for whole fixed-length episodes.
+
+    Fetch envs only truncate at the time limit, so every episode has exactly ``horizon`` steps; one
+    batched policy call serves all ``n`` envs per step.
+    """
+
+    def __init__(self, env_id: str, n: int, max_episode_steps: int | None = None):
+        self.envs = [make_env(env_id, max_episode_steps) for _ in range(n)]
+        self.spec = EnvSpec.of(self.envs[0])
+        self.n = n
+
+    def rollout(self, act, seeds: list[int], record: bool = False) -> dict[str, np.ndarray]:
+        """Run one episode per env. ``act(obs, ag, g) -> actions`` takes (k, dim) arrays.
+
+        ``seeds`` (length <= n) seeds each env's reset. Returns arrays shaped (k, T+1, .) for
+        ``observation``, ``achieved_goal``, ``desired_goal`` and (k, T, act_dim) for ``action``,
+        plus ``success`` (k,) from the final step's ``info['is_success']`` and ``seed`` (k,).
+        With ``record``, ``object_pos``/``object_velp`` (k, T+1, 3) from the simulator are added.
+        """
+        k = len(seeds)
+        envs = self.envs[:k]
+        T, s = self.spec.horizon, self.spec
+        out = {
+            "observation": np.zeros((k, T + 1, s.obs_dim), np.float32),
+            "achieved_goal": np.zeros((k, T + 1, s.goal_dim), np.float32),
+            "desired_goal": np.zeros((k, T + 1, s.goal_dim), np.float32),
+            "action": np.zeros((k, T, s.act_dim), np.float32),
+            "success": np.zeros(k, np.float32),
+            "seed": np.asarray(seeds, np.int64),
+        }
+        if record:
+            out["object_pos"] = np.zeros((k, T + 1, 3), np.float32)
+            out["object_velp"] = np.zeros((k, T + 1, 3), np.float32)
+        for i, (env, seed) in enumerate(zip(envs, seeds)):
+            o, _ = env.reset(seed=int(seed))
+            self._store(out, i, 0, o, env, record)
+        for t in range(T):
+            a = np.asarray(act(out["observation"][:, t], out["achieved_goal"][:, t], out["desired_goal"][:, t]))
+            out["action"][:, t] = a
+            for i, env in enumerate(envs):
+                o, _, _, _, info = env.step(a[i])
+                self._store(out, i, t + 1, o, env, record)
+                if t == T - 1:
+                    out["success"][i] = float(info.get("is_success", 0.0))
+        return out
+
+    @staticmethod
+    def _store(out, i, t, o, env, record):
+        out["observation"][i, t] = o["observation"]
+        out["achieved_goal"][i, t] = o["achieved_goal"]
+        out["desired_goal"][i, t] = o["desired_goal"]
+        if record:
+            pos, velp = object_state(env)
+            out["object_pos"][i, t] = pos
+            out["object_velp"][i, t] = velp
+
+    def close(self) -> None:
+        for e in self.envs:
+            e.close()
+
+
+def object_state(env: gym.Env) -> tuple[np.ndarray, np.ndarray]:
+    """The object's world position and linear velocity (m/s) from the MuJoCo state."""
+    u = env.unwrapped
+    try:
+        pos = u._utils.get_site_xpos(u.model, u.data, "object0")
+        velp = u._utils.get_site_xvelp(u.model, u.data, "object0")
+    except Exception:  # tasks without an object (Reach): use the gripper
+        pos = u._utils.get_site_xpos(u.model, u.data, "robot0:grip")
+        velp = u._utils.get_site_xvelp(u.model, u.data, "robot0:grip")
+    return np.asarray(pos, np.float32), np.asarray(velp, np.float32)

@@ -1,0 +1,71 @@
+"""Actor and twin critic MLPs (hidden ReLU layers, tanh actor output).
+
+The critics of TD3 are one module: an ensemble of ``n`` MLPs evaluated with batched matmuls, so
+both critics cost one call.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import nn
+
+
+def mlp(inp: int, out: int, hidden: int, layers: int) -> nn.Sequential:
+    mods, d = [], inp
+    for _ in range(layers):
+        mods += [nn.Linear(d, hidden), nn.ReLU()]
+        d = hidden
+    mods.append(nn.Linear(d, out))
+    return nn.Sequential(*mods)
+
+
+class Actor(nn.Module):
+    """Deterministic policy ``tanh(MLP(obs||goal))`` with outputs in ``[-1, 1]``."""
+
+    def __init__(self, inp: int, act_dim: int, hidden: int = 256, layers: int = 3):
+        super().__init__()
+        self.net = mlp(inp, act_dim, hidden, layers)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return torch.tanh(self.net(x))
+
+
+class EnsembleLinear(nn.Module):
+    """``n`` independent linear layers applied to a (n, B, in) batch in one ``baddbmm``."""
+
+    def __init__(self, n: int, inp: int, out: int):
+        super().__init__()
+        self.weight = nn.Parameter(torch.empty(n, inp, out))
+        self.bias = nn.Parameter(torch.empty(n, 1, out))
+        bound = 1.0 / math.sqrt(inp)  # same init as nn.Linear
+        nn.init.uniform_(self.weight, -bound, bound)
+        nn.init.uniform_(self.bias, -bound, bound)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return torch.baddbmm(self.bias, x, self.weight)
+
+
+class Critics(nn.Module):
+    """``n`` Q-networks on (obs||goal, action); ``forward`` returns (n, B)."""
+
+    def __init__(self, inp: int, act_dim: int, hidden: int = 256, layers: int = 3, n: int = 2):
+        super().__init__()
+        self.n = n
+        dims = [inp + act_dim] + [hidden] * layers
+        self.layers = nn.ModuleList(EnsembleLinear(n, a, b) for a, b in zip(dims[:-1], dims[1:]))
+        self.out = EnsembleLinear(n, hidden, 1)
+
+    def forward(self, x: torch.Tensor, a: torch.Tensor) -> torch.Tensor:
+        h = torch.cat([x, a], -1).unsqueeze(0).expand(self.n, -1, -1)
+        for layer in self.layers:
+            h = torch.relu(layer(h))
+        return self.out(h).squeeze(-1)
+
+    def q1(self, x: torch.Tensor, a: torch.Tensor) -> torch.Tensor:
+        """The first critic alone (the actor's objective), without computing the others."""
+        h = torch.cat([x, a], -1)
+        for layer in self.layers:
+            h = torch.relu(torch.addmm(layer.bias[0], h, layer.weight[0]))
+        return torch.addmm(self.out.bias[0], h, self.out.weight[0]).squeeze(-1)

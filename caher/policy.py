@@ -1,0 +1,49 @@
+"""Load a trained policy and act on Gymnasium goal-env observation dicts; no Hydra or MLflow."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from . import checkpoint
+from .networks import Actor
+from .normalizer import Normalizer
+
+
+class Policy:
+    """Deterministic policy: ``act(obs_dict) -> action`` for one observation dict or a batch."""
+
+    def __init__(self, state: dict, device: str = "cpu"):
+        if state.get("format") != "caher-policy-v1":
+            raise checkpoint.CheckpointError("not a caher policy file (missing format tag): pass a run's policy.pt")
+        self.env_id = state["env_id"]
+        self.obs_clip = state["obs_clip"]
+        self.device = torch.device(device)
+        self.actor = Actor(state["obs_dim"] + state["goal_dim"], state["act_dim"], state["hidden"], state["layers"])
+        self.actor.load_state_dict(state["actor"])
+        self.actor.to(self.device).eval()
+        self.o_norm = Normalizer(state["obs_dim"])
+        self.o_norm.load_state_dict(state["o_norm"])
+        self.g_norm = Normalizer(state["goal_dim"])
+        self.g_norm.load_state_dict(state["g_norm"])
+
+    @torch.no_grad()
+    def act(self, obs: dict) -> np.ndarray:
+        o = np.clip(np.asarray(obs["observation"], np.float32), -self.obs_clip, self.obs_clip)
+        g = np.clip(np.asarray(obs["desired_goal"], np.float32), -self.obs_clip, self.obs_clip)
+        single = o.ndim == 1
+        x = np.concatenate([self.o_norm.normalize(np.atleast_2d(o)), self.g_norm.normalize(np.atleast_2d(g))], -1)
+        a = self.actor(torch.as_tensor(x, dtype=torch.float32, device=self.device)).cpu().numpy()
+        return a[0] if single else a
+
+    __call__ = act
+
+
+def load(path: str | Path, device: str = "cpu") -> Policy:
+    """Load ``policy.pt`` (or a run dir containing it)."""
+    p = Path(path)
+    if p.is_dir():
+        p = p / "policy.pt"
+    return Policy(checkpoint.load(p, what="policy"), device)

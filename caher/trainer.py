@@ -1,0 +1,236 @@
+"""The training loop: epochs of collection cycles and updates, deterministic evaluation, logging,
+checkpoints. One ``Trainer`` runs one config; ``resume`` continues a run from its checkpoint into
+the same MLflow run."""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from omegaconf import OmegaConf
+
+from . import algos, checkpoint
+from .agent import resolve_device
+from .config import Config
+from .envs import TASKS, EnvSpec, EpisodeBatch, make_env, reward_fn
+from .tracking import Tracker
+
+log = logging.getLogger("caher")
+
+CKPT = "checkpoint.pt"
+POLICY = "policy.pt"
+
+
+def ema(values, beta: float = 0.9) -> np.ndarray:
+    """Exponentially weighted average of eq. 20, ``S'_t = beta * S'_{t-1} + (1 - beta) * S_t``,
+    started at the first value (no bias towards 0)."""
+    out, s = [], None
+    for v in values:
+        s = float(v) if s is None else beta * s + (1 - beta) * float(v)
+        out.append(s)
+    return np.asarray(out)
+
+
+def action_jitter(actions: np.ndarray) -> float:
+    """Mean squared difference of consecutive actions, over episodes, steps and action dims."""
+    return float(np.mean(np.square(np.diff(actions, axis=1)))) if actions.shape[1] > 1 else 0.0
+
+
+def train_seed(seed: int, episode: int) -> int:
+    return seed * 1_000_003 + episode
+
+
+def eval_seed(seed: int, epoch: int, i: int, n: int) -> int:
+    return 2_000_000_000 + seed * 100_003 + epoch * n + i
+
+
+@dataclass
+class Progress:
+    epoch: int = 0  # epochs completed
+    episodes: int = 0
+    env_steps: int = 0
+    wall_time_s: float = 0.0
+    ema: float | None = None
+
+
+def load_demos(cfg: Config, spec: EnvSpec) -> tuple[dict | None, dict]:
+    """The run's demonstrations (or None) and what identifies them for logging."""
+    d = cfg.demos
+    if not d.path and d.count <= 0:
+        return None, {}
+    from . import demos as demo_lib
+
+    if d.path:
+        path = Path(d.path)
+        if not path.exists():
+            raise FileNotFoundError(f"demos.path={d.path} does not exist: build it with `caher-demos ... out={d.path}` or drop demos.path to use a standard set")
+    else:
+        path = demo_lib.ensure_standard(d.data_dir, cfg.task.name, getattr(d.quality, "value", d.quality), d.count, env_spec=spec, log=log.info)
+    eps, meta = demo_lib.load(path, env_spec=spec)
+    n = eps["action"].shape[0]
+    if d.path and 0 < d.count < n:
+        eps = demo_lib.subset(eps, d.count, seed=0)
+    ident = {
+        "demos.file": str(path),
+        "demos.sha256": demo_lib.dataset_hash(path),
+        "demos.success_rate": float(np.mean(eps["success"])),
+        "demos.n_episodes": int(eps["action"].shape[0]),
+        "demos.file_success_rate": meta.get("success_rate"),
+        "demos.controller": meta.get("controller"),
+        "demos.quality": meta.get("quality"),
+    }
+    return eps, ident
+
+
+class Trainer:
+    def __init__(self, cfg: Config, run_dir: str | Path, resume: bool = False):
+        self.cfg, self.run_dir = cfg, Path(run_dir)
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        t = cfg.train
+        if t.torch_threads > 0:
+            torch.set_num_threads(t.torch_threads)
+        self.device = resolve_device(cfg.device)
+        env_id = cfg.task.env_id or TASKS.get(cfg.task.name)
+        probe = make_env(env_id, cfg.task.max_episode_steps)
+        self.spec = EnvSpec.of(probe)
+        self.reward_fn = reward_fn(probe)
+        self.n_envs = max(1, min(t.n_envs, t.episodes_per_epoch))
+        self.train_envs = EpisodeBatch(env_id, self.n_envs, cfg.task.max_episode_steps)
+        n_eval = max(1, min(t.eval_episodes, 10))
+        self.eval_envs = EpisodeBatch(env_id, n_eval, cfg.task.max_episode_steps)
+        demos, self.demo_ident = load_demos(cfg, self.spec)
+        self.algo = algos.build(cfg, self.spec, self.reward_fn, self.device, demos)
+        self.rng = np.random.default_rng(cfg.seed)
+        self.progress = Progress()
+        self.tracker = Tracker(cfg.mlflow.enabled, cfg.mlflow.tracking_uri, cfg.mlflow.experiment)
+        run_id = None
+        if resume:
+            run_id = self._restore()
+        self.tracker.start(run_id=run_id, run_name=cfg.mlflow.run_name or f"{cfg.algo}-{cfg.task.name}-s{cfg.seed}",
+                           tags={"algo": cfg.algo, "task": cfg.task.name, "env_id": env_id, "run_dir": str(self.run_dir)})
+        if not resume:
+            self.tracker.log_params(OmegaConf.to_container(OmegaConf.structured(cfg), resolve=True, enum_to_str=True))
+            self.tracker.log_params({"env_id": env_id, "device_resolved": str(self.device), **{k: v for k, v in self.demo_ident.items()}})
+        (self.run_dir / "config.yaml").write_text(OmegaConf.to_yaml(OmegaConf.structured(cfg)))
+
+    # -- checkpoints ---------------------------------------------------------------------------
+    def _restore(self) -> str | None:
+        ck = checkpoint.load(self.run_dir / CKPT)
+        self.algo.load_state_dict(ck["algo"])
+        self.rng.bit_generator.state = ck["rng"]
+        torch.set_rng_state(ck["torch_rng"])
+        self.progress = Progress(**ck["progress"])
+        log.info("resuming %s from epoch %d", self.run_dir, self.progress.epoch)
+        return ck.get("mlflow_run_id")
+
+    def _save(self) -> None:
+        state = {
+            "format": "caher-ckpt-v1",
+            "algo": self.algo.state_dict(),
+            "rng": self.rng.bit_generator.state,
+            "torch_rng": torch.get_rng_state(),
+            "progress": vars(self.progress).copy(),
+            "mlflow_run_id": self.tracker.run_id,
+            "config": OmegaConf.to_yaml(OmegaConf.structured(self.cfg)),
+        }
+        checkpoint.save(self.run_dir / CKPT, state)
+        checkpoint.save(self.run_dir / POLICY, self.algo.policy_state())
+
+    # -- the loop ------------------------------------------------------------------------------
+    def evaluate(self, epoch: int) -> dict:
+        n, b = self.cfg.train.eval_episodes, self.eval_envs
+        parts = []
+        for start in range(0, n, b.n):
+            seeds = [eval_seed(self.cfg.seed, epoch, i, n) for i in range(start, min(n, start + b.n))]
+            parts.append(b.rollout(lambda o, ag, g: self.algo.act(o, ag, g, explore=False), seeds, record=True))
+        return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+
+    def run(self) -> dict:
+        cfg, t, p = self.cfg, self.cfg.train, self.progress
+        cycles = -(-t.episodes_per_epoch // self.n_envs)
+        from tqdm import tqdm
+
+        bar = tqdm(total=(t.epochs - p.epoch) * t.episodes_per_epoch, disable=not t.progress, unit="ep",
+                   dynamic_ncols=True, mininterval=1.0, desc=f"{cfg.algo}/{cfg.task.name}")
+        last = {}
+        status = "FAILED"
+        try:
+            while p.epoch < t.epochs:
+                epoch = p.epoch + 1
+                t0 = time.perf_counter()
+                tc = tu = 0.0
+                train_success, upd = [], []
+                done = 0
+                for _ in range(cycles):
+                    k = min(self.n_envs, t.episodes_per_epoch - done)
+                    a = time.perf_counter()
+                    seeds = [train_seed(cfg.seed, p.episodes + i) for i in range(k)]
+                    ep = self.train_envs.rollout(lambda o, ag, g: self.algo.act(o, ag, g, explore=True, rng=self.rng), seeds)
+                    self.algo.observe(ep)
+                    p.episodes += k
+                    p.env_steps += k * self.spec.horizon
+                    done += k
+                    train_success.append(ep["success"])
+                    b = time.perf_counter()
+                    upd.append(self.algo.train(t.updates_per_cycle))
+                    tu += time.perf_counter() - b
+                    tc += b - a
+                    bar.update(k)
+                b = time.perf_counter()
+                extra = self.algo.end_epoch()
+                t_refit = time.perf_counter() - b
+                b = time.perf_counter()
+                ev = self.evaluate(epoch)
+                t_eval = time.perf_counter() - b
+                success = float(np.mean(ev["success"]))
+                p.ema = success if p.ema is None else t.ema_beta * p.ema + (1 - t.ema_beta) * success
+                p.epoch = epoch
+                p.wall_time_s += time.perf_counter() - t0
+                m = {
+                    "eval/success_rate": success,
+                    "eval/success_rate_ema": p.ema,
+                    "eval/action_jitter": action_jitter(ev["action"]),
+                    "eval/final_distance": float(np.mean(np.linalg.norm(ev["achieved_goal"][:, -1] - ev["desired_goal"][:, -1], axis=-1))),
+                    "train/success_rate": float(np.mean(np.concatenate(train_success))),
+                    "env_steps": p.env_steps,
+                    "episodes": p.episodes,
+                    "updates": getattr(getattr(self.algo, "agent", None), "updates", 0),
+                    "time/collect_s": tc,
+                    "time/update_s": tu,
+                    "time/eval_s": t_eval,
+                    "time/refit_s": t_refit,
+                }
+                for key in {k for u in upd for k in u}:
+                    vals = [u[key] for u in upd if key in u]
+                    m[f"train/{key}"] = float(np.mean(vals))
+                m.update(extra)
+                b = time.perf_counter()
+                np.savez_compressed(self.run_dir / "eval_last.npz", **{k: ev[k] for k in ("object_pos", "object_velp", "action", "achieved_goal", "desired_goal", "success")})
+                if epoch % t.checkpoint_every == 0 or epoch == t.epochs:
+                    self._save()
+                m["time/log_s"] = time.perf_counter() - b
+                m["wall_time_s"] = p.wall_time_s
+                self.tracker.log_metrics(m, step=epoch)
+                last = m
+                bar.set_postfix(epoch=epoch, success=f"{success:.2f}", ema=f"{p.ema:.2f}")
+                bar.write(f"epoch {epoch}/{t.epochs}  eval {success:.2f} (ema {p.ema:.2f})  train {m['train/success_rate']:.2f}  "
+                          f"steps {p.env_steps}  {p.wall_time_s:.0f}s")
+            self.tracker.log_artifact(self.run_dir / POLICY)
+            self.tracker.log_artifact(self.run_dir / "config.yaml")
+            if (self.run_dir / "eval_last.npz").exists():
+                self.tracker.log_artifact(self.run_dir / "eval_last.npz")
+            status = "FINISHED"
+        except KeyboardInterrupt:
+            status = "KILLED"
+            raise
+        finally:
+            bar.close()
+            self.train_envs.close()
+            self.eval_envs.close()
+            self.tracker.end(status)
+        return last
+

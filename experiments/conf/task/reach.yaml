@@ -1,0 +1,3 @@
+name: reach
+env_id: FetchReach-v4
+max_episode_steps: 50

@@ -1,0 +1,71 @@
+"""``caher-train``: train one agent on one task from a Hydra-composed, schema-checked config.
+
+Examples::
+
+    caher-train algo=td3_her task=push train.epochs=1 train.episodes_per_epoch=10
+    caher-train resume=runs/td3_her-push-s0/2026-12-14_10-00-00   # continue a killed run
+"""
+
+from __future__ import annotations
+
+import logging
+import sys
+from pathlib import Path
+
+import hydra
+from hydra.core.hydra_config import HydraConfig
+from omegaconf import DictConfig, OmegaConf
+
+from caher.config import Config, register
+
+log = logging.getLogger("caher")
+
+# Keys a resumed run may change; everything else comes from the run's saved config.
+RESUMABLE = ("train.epochs", "train.progress", "train.torch_threads", "device")
+
+
+def resolve(cfg: DictConfig) -> tuple[Config, Path, bool]:
+    """Turn the composed config into a typed ``Config``, its run dir, and whether it resumes."""
+    if cfg.resume:
+        run_dir = Path(cfg.resume)
+        saved = run_dir / "config.yaml"
+        if not saved.is_file():
+            raise FileNotFoundError(f"resume={cfg.resume}: no config.yaml there; pass the run dir of an earlier caher-train run")
+        base = OmegaConf.merge(OmegaConf.structured(Config), OmegaConf.load(saved))
+        overrides = HydraConfig.get().overrides.task if HydraConfig.initialized() else []
+        for o in overrides:
+            key = o.split("=", 1)[0].lstrip("+~")
+            if key in RESUMABLE:
+                OmegaConf.update(base, key, OmegaConf.select(cfg, key), merge=False)
+        base.resume = str(run_dir)
+        base.run_dir = str(run_dir)
+        return OmegaConf.to_object(base), run_dir, True
+    run_dir = Path(cfg.run_dir) if cfg.run_dir else Path(HydraConfig.get().runtime.output_dir)
+    cfg.run_dir = str(run_dir)
+    return OmegaConf.to_object(cfg), run_dir, False
+
+
+@hydra.main(version_base="1.3", config_path="conf", config_name="config")
+def app(cfg: DictConfig) -> float:
+    from caher.checkpoint import CheckpointError
+    from caher.trainer import Trainer
+
+    try:
+        config, run_dir, resume = resolve(cfg)
+        metrics = Trainer(config, run_dir, resume=resume).run()
+    except (FileNotFoundError, ValueError, CheckpointError) as e:
+        # One clear line; Hydra would print a stack trace instead.
+        print(f"caher-train: error: {e}", file=sys.stderr)
+        sys.exit(2)
+    log.info("run dir: %s", run_dir)
+    return float(metrics.get("eval/success_rate", 0.0))
+
+
+def main() -> None:
+    register()
+    logging.basicConfig(level=logging.INFO, format="%(message)s")
+    app()
+
+
+if __name__ == "__main__":
+    main()
