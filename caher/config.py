@@ -108,7 +108,9 @@ class TrainConfig:
     ema_beta: float = 0.9  # eq. 20 of the paper
     checkpoint_every: int = 1  # epochs
     progress: bool = True
-    torch_threads: int = 0  # 0: leave torch's default
+    # Intra-op threads for updates. 1 is fastest here whenever anything else uses the second core
+    # (env stepping, a parallel run); 0 leaves torch's default (all cores).
+    torch_threads: int = 1
 
 
 @dataclass

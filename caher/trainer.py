@@ -106,6 +106,7 @@ class Trainer:
         self.algo = algos.build(cfg, self.spec, self.reward_fn, self.device, demos)
         self.rng = np.random.default_rng(cfg.seed)
         self.progress = Progress()
+        self.history: list[dict] = []  # metrics of each epoch run by this process
         self.tracker = Tracker(cfg.mlflow.enabled, cfg.mlflow.tracking_uri, cfg.mlflow.experiment)
         run_id = None
         if resume:
@@ -216,6 +217,7 @@ class Trainer:
                 m["wall_time_s"] = p.wall_time_s
                 self.tracker.log_metrics(m, step=epoch)
                 last = m
+                self.history.append(m)
                 bar.set_postfix(epoch=epoch, success=f"{success:.2f}", ema=f"{p.ema:.2f}")
                 bar.write(f"epoch {epoch}/{t.epochs}  eval {success:.2f} (ema {p.ema:.2f})  train {m['train/success_rate']:.2f}  "
                           f"steps {p.env_steps}  {p.wall_time_s:.0f}s")

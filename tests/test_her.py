@@ -1,0 +1,96 @@
+import numpy as np
+
+from caher.buffers import EpisodeStore, Replay, sample_transitions, split_batch
+from caher.envs import EnvSpec, EpisodeBatch, reward_fn
+from caher.her import future_indices, hindsight_rewards
+
+
+def random_episodes(batch, n, seed=0):
+    r = np.random.default_rng(seed)
+    return batch.rollout(lambda o, ag, g: r.uniform(-1, 1, (len(o), 4)), list(range(seed, seed + n)))
+
+
+def test_future_indices_are_later_in_same_episode_and_fraction(rng):
+    T = 50
+    t = rng.integers(0, T, 200_000)
+    mask, ft = future_indices(rng, t, T, 0.8)
+    assert np.all(ft >= t + 1) and np.all(ft <= T)
+    assert abs(mask.mean() - 0.8) < 0.005
+    # every future step is reachable: from t = T-1 the only choice is T
+    assert set(np.unique(ft[t == T - 1])) == {T}
+    assert len(np.unique(ft[t == 0])) == T
+
+
+def test_sampled_transitions_relabel_from_same_episode_and_rewards_match(push_env, rng):
+    b = EpisodeBatch("FetchPush-v4", 4)
+    spec = b.spec
+    store = EpisodeStore(spec, 1000)
+    ep = random_episodes(b, 4)
+    store.add(ep)
+    f = reward_fn(push_env)
+    s = sample_transitions(store, 5000, rng, f, her=True, relabel_prob=0.8)
+    assert abs(s["relabelled"].mean() - 0.8) < 0.03
+    e, t, m = s["ep"], s["t"], s["relabelled"]
+    # relabelled goals are achieved goals of the same episode strictly after step t
+    for i in np.flatnonzero(m)[:500]:
+        later = store.ag[e[i], t[i] + 1:]
+        assert np.any(np.all(later == s["goal"][i], axis=1))
+    assert np.all(s["goal"][~m] == store.g[e[~m], t[~m]])
+    np.testing.assert_array_equal(s["obs"], store.obs[e, t])
+    np.testing.assert_array_equal(s["next_obs"], store.obs[e, t + 1])
+    expected = push_env.unwrapped.compute_reward(store.ag[e, t + 1], s["goal"], None)
+    np.testing.assert_array_equal(s["reward"], expected.astype(np.float32))
+    # relabelling to the very next achieved goal always gives success reward 0
+    assert np.any(s["reward"][m] == 0.0)
+    b.close()
+
+
+def test_no_her_samples_only_original_goals(rng):
+    b = EpisodeBatch("FetchPush-v4", 2)
+    store = EpisodeStore(b.spec, 1000)
+    store.add(random_episodes(b, 2))
+    s = sample_transitions(store, 2000, rng, reward_fn(b.envs[0]), her=False)
+    assert not s["relabelled"].any()
+    np.testing.assert_array_equal(s["goal"], store.g[s["ep"], s["t"]])
+    b.close()
+
+
+def test_lambda_h_scales_relabelled_rewards_only():
+    def f(ag, g):
+        return -(np.linalg.norm(ag - g, axis=-1) > 0.05).astype(np.float32)
+
+    ag = np.zeros((6, 3), np.float32)
+    g = np.array([[1, 0, 0]] * 3 + [[0, 0, 0]] * 3, np.float32)
+    mask = np.array([True, False, True, False, True, False])
+    r = hindsight_rewards(f, ag, g, mask, lambda_h=0.5)
+    np.testing.assert_array_equal(r, [-0.5, -1.0, -0.5, 0.0, 0.0, 0.0])
+    np.testing.assert_array_equal(hindsight_rewards(f, ag, g, mask, 1.0), f(ag, g))
+
+
+def test_ring_buffer_capacity_in_transitions():
+    spec = EnvSpec("x", 2, 3, 4, 10)
+    store = EpisodeStore(spec, 35)  # 3 episodes of 10 steps
+    assert store.max_episodes == 3
+    for i in range(5):
+        ep = {"observation": np.full((1, 11, 2), i, np.float32), "achieved_goal": np.zeros((1, 11, 3), np.float32),
+              "desired_goal": np.zeros((1, 11, 3), np.float32), "action": np.zeros((1, 10, 4), np.float32)}
+        store.add(ep)
+    assert store.size == 3 and store.added == 5
+    assert sorted(store.obs[:, 0, 0].tolist()) == [2, 3, 4]  # the oldest two were overwritten
+
+
+def test_batch_mixing_counts_are_exact(rng):
+    spec = EnvSpec("x", 2, 3, 4, 10)
+
+    def store_of(v, n):
+        s = EpisodeStore(spec, 1000)
+        s.add({"observation": np.full((n, 11, 2), v, np.float32), "achieved_goal": np.zeros((n, 11, 3), np.float32),
+               "desired_goal": np.zeros((n, 11, 3), np.float32), "action": np.zeros((n, 10, 4), np.float32)})
+        return s
+
+    f = lambda ag, g: np.zeros(len(ag), np.float32)  # noqa: E731
+    for ratio, n_demo in (("7:1", 224), ("3:1", 192), ("1:1", 128), ("1:3", 64), ("1:7", 32)):
+        assert split_batch(256, ratio) == (n_demo, 256 - n_demo)
+        rep = Replay(store_of(0.0, 5), f, demo_store=store_of(1.0, 3), ratio=ratio)
+        b = rep.sample(256, rng)
+        assert (b["obs"][:, 0] == 1.0).sum() == n_demo == b["is_demo"].sum()

@@ -1,0 +1,87 @@
+"""End-to-end: the Hydra app, MLflow logging, checkpoints, resume, policies, clear errors."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import mlflow
+import numpy as np
+import pytest
+
+from caher import policy
+from caher.envs import make_env
+
+TINY = ["train.epochs=1", "train.episodes_per_epoch=4", "train.updates_per_cycle=5", "train.eval_episodes=2",
+        "train.progress=false"]
+
+
+def cli(args, tmp_path, check=True):
+    cmd = [sys.executable, "-m", "experiments.train", *args, f"mlflow.tracking_uri=sqlite:///{tmp_path}/mlruns.db"]
+    p = subprocess.run(cmd, capture_output=True, text=True, cwd=Path(__file__).parents[1], timeout=600)
+    if check and p.returncode != 0:
+        raise AssertionError(p.stderr[-3000:])
+    return p
+
+
+def runs(tmp_path):
+    mlflow.set_tracking_uri(f"sqlite:///{tmp_path}/mlruns.db")
+    return mlflow.search_runs(experiment_names=["caher"])
+
+
+@pytest.mark.parametrize("bad, needle", [
+    (["algo=nope"], "algo"),
+    (["train.epoch=3"], "epoch"),
+    (["device=gpu"], "device"),
+    (["task=nope"], "task"),
+    (["demos.path=/nonexistent/demos.npz"], "does not exist"),
+])
+def test_bad_input_fails_fast_with_clear_message(tmp_path, bad, needle):
+    p = cli([*bad, *TINY, f"hydra.run.dir={tmp_path}/run"], tmp_path, check=False)
+    assert p.returncode != 0
+    assert needle in p.stderr
+    assert "Traceback" not in p.stderr
+
+
+def test_push_epoch_end_to_end_logs_metrics_checkpoint_and_policy(tmp_path):
+    run_dir = tmp_path / "run"
+    cli(["algo=td3_her", "task=push", *TINY, f"hydra.run.dir={run_dir}"], tmp_path)
+    df = runs(tmp_path)
+    assert len(df) == 1
+    for m in ("eval/success_rate", "eval/success_rate_ema", "train/success_rate", "train/critic_loss",
+              "train/actor_loss", "train/q_mean", "env_steps", "updates", "wall_time_s"):
+        assert f"metrics.{m}" in df.columns, m
+    assert df["metrics.env_steps"][0] == 4 * 50
+    assert df["metrics.updates"][0] == 2 * 5
+    assert df["params.algo"][0] == "td3_her" and df["params.task.env_id"][0] == "FetchPush-v4"
+    assert (run_dir / "checkpoint.pt").is_file() and (run_dir / "policy.pt").is_file()
+    # the policy acts on goal-env observation dicts without Hydra or MLflow
+    pol = policy.load(run_dir / "policy.pt")
+    env = make_env("FetchPush-v4")
+    obs, _ = env.reset(seed=3)
+    a = pol.act(obs)
+    assert a.shape == (4,) and np.all(np.abs(a) <= 1)
+    env.close()
+
+
+def test_resume_continues_into_same_mlflow_run(tmp_path):
+    run_dir = tmp_path / "run"
+    cli(["algo=ddpg_her", "task=reach", *TINY, f"hydra.run.dir={run_dir}"], tmp_path)
+    first = runs(tmp_path)
+    cli([f"resume={run_dir}", "train.epochs=2", f"hydra.run.dir={tmp_path}/resume-hydra"], tmp_path)
+    df = runs(tmp_path)
+    assert len(df) == 1 and df["run_id"][0] == first["run_id"][0]
+    client = mlflow.tracking.MlflowClient()
+    steps = sorted(m.step for m in client.get_metric_history(df["run_id"][0], "env_steps"))
+    vals = sorted(m.value for m in client.get_metric_history(df["run_id"][0], "env_steps"))
+    assert steps == [1, 2] and vals == [200, 400]
+    assert df["status"][0] == "FINISHED"
+
+
+def test_corrupt_checkpoint_gives_one_clear_line(tmp_path):
+    run_dir = tmp_path / "run"
+    cli(["algo=td3_her", "task=reach", *TINY, f"hydra.run.dir={run_dir}"], tmp_path)
+    (run_dir / "checkpoint.pt").write_bytes(b"not a checkpoint")
+    p = cli([f"resume={run_dir}", "train.epochs=2"], tmp_path, check=False)
+    assert p.returncode == 2
+    assert "corrupt" in p.stderr and "Traceback" not in p.stderr
+    assert (run_dir / "policy.pt").is_file()  # nothing saved is lost
