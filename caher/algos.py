@@ -45,7 +45,8 @@ class OffPolicy:
         from .density import CuriosityPrioritiser
 
         c = self.cfg.caher
-        return CuriosityPrioritiser(c.density_model, c.n_components, c.max_fit_trajectories, seed=self.cfg.seed)
+        return CuriosityPrioritiser(c.density_model, c.n_components, c.max_fit_trajectories, seed=self.cfg.seed,
+                                    covariance=c.covariance)
 
     def make_replay(self, reward_fn):
         r, c = self.cfg.replay, self.cfg.caher

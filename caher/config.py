@@ -45,8 +45,6 @@ class ReplayConfig:
     capacity: int = 100_000  # in transitions
     her: bool = True  # HER 'future' relabelling
     relabel_prob: float = 0.8  # = 1 - 1/(1+k) with k = 4
-    # Trajectory prioritisation: "uniform" or "curiosity" (rank of complementary GMM density).
-    prioritisation: str = "uniform"
 
 
 @dataclass
@@ -57,7 +55,12 @@ class CaherConfig:
     lambda_h: float = 1.0  # hindsight reward weight; 1.0 = plain HER, paper uses 0.5
     density_model: str = "bayesian"  # "bayesian" (BayesianGaussianMixture) or "gmm" (GaussianMixture)
     n_components: int = 3
-    max_fit_trajectories: int = 2000  # cap on trajectories used per refit (subsampled)
+    # sklearn covariance_type. "diag", not the sklearn default "full": with full covariances an
+    # isolated trajectory gets a collapsed component of its own and so the *highest* density,
+    # the opposite of what curiosity needs (tests/test_density.py shows it).
+    covariance: str = "diag"
+    # Trajectories used per refit (random subset of agent + demo buffers).
+    max_fit_trajectories: int = 2000
 
 
 @dataclass

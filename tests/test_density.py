@@ -1,0 +1,72 @@
+import numpy as np
+
+from caher.buffers import EpisodeStore
+from caher.density import CuriosityPrioritiser, normalised_density, rank_probabilities, trajectory_features
+from caher.envs import EnvSpec
+
+
+def test_rank_probabilities_sum_to_one_follow_rank_and_keep_common_positive():
+    logp = np.array([-1.0, -5.0, -3.0, -3.0, 2.0])
+    p = rank_probabilities(logp)
+    assert np.isclose(p.sum(), 1.0)
+    # rarest (lowest density) first; ties share a rank; the most common keeps p > 0
+    assert p[1] > p[2] == p[3] > p[0] > p[4] > 0
+    # dense ranks 1..4 of the complementary density, proportional
+    np.testing.assert_allclose(p, np.array([2, 4, 3, 3, 1]) / 13)
+
+
+def test_normalised_density_is_eq9_without_overflow():
+    logp = np.array([1000.0, 1000.0 + np.log(3.0)])
+    np.testing.assert_allclose(normalised_density(logp), [0.25, 0.75])
+    rho = normalised_density(np.log(np.array([1.0, 2.0, 5.0])))
+    np.testing.assert_allclose(rho, [0.125, 0.25, 0.625])
+    # ranking by 1 - rho equals ranking by -log p
+    np.testing.assert_array_equal(np.argsort(1 - rho), np.argsort(-np.log([1.0, 2.0, 5.0])))
+
+
+def synthetic_store(n=60, outlier=7, seed=0):
+    r = np.random.default_rng(seed)
+    spec = EnvSpec("x", 2, 3, 4, 10)
+    s = EpisodeStore(spec, n * 10)
+    t = np.linspace(0, 1, 11)[None, :, None]
+    ag = 0.1 * t * np.array([1.0, 0.5, 0.0]) + 0.005 * r.standard_normal((n, 11, 3))
+    ag[outlier] = t[0] * np.array([-0.3, 0.4, 0.2]) + 0.3  # moves somewhere nobody else goes
+    s.add({"observation": np.zeros((n, 11, 2), np.float32), "achieved_goal": ag.astype(np.float32),
+           "desired_goal": np.zeros((n, 11, 3), np.float32), "action": np.zeros((n, 10, 4), np.float32)})
+    return s
+
+
+def test_outlier_trajectory_gets_highest_sampling_probability():
+    store = synthetic_store()
+    pr = CuriosityPrioritiser("bayesian", 3, max_fit=500, seed=0)  # default covariance: diag
+    pr.insert("agent", np.arange(store.size), store)
+    np.testing.assert_allclose(pr.probs("agent"), 1 / store.size)  # no model yet: uniform
+    info = pr.refit({"agent": store})
+    p = pr.probs("agent")
+    assert np.isclose(p.sum(), 1.0) and p.min() > 0
+    assert np.argmax(p) == 7
+    assert info["time/density_fit_s"] > 0
+    # a new trajectory is scored on insertion with the current model
+    store2 = synthetic_store(n=60, outlier=3, seed=1)
+    store.add({"observation": np.zeros((1, 11, 2), np.float32), "achieved_goal": store2.ag[3:4],
+               "desired_goal": np.zeros((1, 11, 3), np.float32), "action": np.zeros((1, 10, 4), np.float32)})
+    # the ring is full (capacity 60): slot 0 was overwritten with the new outlier
+    pr.insert("agent", np.array([0]), store)
+    p = pr.probs("agent")
+    assert set(np.argsort(p)[-2:]) == {0, 7}
+
+
+def test_features_flatten_whole_trajectory():
+    ag = np.arange(2 * 51 * 3, dtype=np.float32).reshape(2, 51, 3)
+    f = trajectory_features(ag)
+    assert f.shape == (2, 153) and f[1, 0] == ag[1, 0, 0] and f[0, -1] == ag[0, -1, -1]
+
+
+def test_full_covariance_would_rank_an_isolated_outlier_as_most_common():
+    """Why the default covariance is diag: a full-covariance mixture gives the lone outlier a
+    collapsed component and the highest density of all."""
+    store = synthetic_store()
+    pr = CuriosityPrioritiser("bayesian", 3, max_fit=500, seed=0, covariance="full")
+    pr.insert("agent", np.arange(store.size), store)
+    pr.refit({"agent": store})
+    assert np.argmin(pr.probs("agent")) == 7
