@@ -61,6 +61,16 @@ def app(cfg: DictConfig) -> float:
     return float(metrics.get("eval/success_rate", 0.0))
 
 
+def compose(overrides: list[str] | tuple[str, ...] = ()) -> Config:
+    """The typed config ``caher-train`` would build from these overrides (no run dir, no Hydra job)."""
+    from hydra import compose as hydra_compose, initialize_config_module
+
+    register()
+    with initialize_config_module(config_module="experiments.conf", version_base="1.3"):
+        cfg = hydra_compose(config_name="config", overrides=list(overrides))
+    return OmegaConf.to_object(cfg)
+
+
 def main() -> None:
     register()
     logging.basicConfig(level=logging.INFO, format="%(message)s")
