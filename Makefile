@@ -7,7 +7,7 @@ STAMP := $(VENV)/.setup-stamp
 # torch first, pinned: an unpinned torch pulls a multi-GB CUDA build; this one is a local CPU wheel.
 TORCH := torch==2.13.0
 
-.PHONY: setup test train demos mlflow-ui mlflow-ui-stop bench bench-algos bench-caher clean
+.PHONY: setup test train demos mlflow-ui mlflow-ui-stop bench bench-solve bench-caher bench-algos clean
 
 setup: $(STAMP)
 
@@ -39,8 +39,24 @@ mlflow-ui: setup
 mlflow-ui-stop:
 	-pkill -f "mlflow.*ui.*--port $(MLFLOW_PORT)" ; pkill -f "uvicorn.*:$(MLFLOW_PORT)" ; pkill -f "gunicorn.*:$(MLFLOW_PORT)" ; true
 
+# Speed: env steps/s, update ceiling vs ours, SB3 side by side, epoch split (SB3 is a bench-only extra).
 bench: setup
+	$(BIN)/python -m pip install -q -e ".[bench]" 2>&1 | grep -v "^WARNING: Location" || true
 	$(BIN)/python benchmarks/bench_core.py
+
+# Time to solve: td3_caher until eval success >= 0.9 (Push) and >= 0.8 (PickAndPlace), 2000 high demos.
+bench-solve: setup
+	$(BIN)/python benchmarks/train_curve.py algo=td3_caher task=push train.epochs=20 --stop-at 0.9
+	$(BIN)/python benchmarks/train_curve.py algo=td3_caher task=pick_and_place train.epochs=30 --stop-at 0.8
+
+# The method's learning curves (issue 4): 100 eval episodes per epoch, one seed.
+bench-caher: setup
+	$(BIN)/python benchmarks/train_curve.py algo=td3_caher task=push train.epochs=10 train.eval_episodes=100
+	$(BIN)/python benchmarks/train_curve.py algo=td3_caher task=pick_and_place train.epochs=20 train.eval_episodes=100
+
+# Every algorithm for a few epochs on FetchPush-v4, one summary line each.
+bench-algos: setup
+	$(BIN)/python benchmarks/bench_algos.py --epochs 3 --task push
 
 clean:
 	rm -rf runs outputs multirun

@@ -111,9 +111,17 @@ class Agent:
         return a.astype(np.float32)
 
     # -- learning -------------------------------------------------------------------------------
+    def prepare(self, b: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        """Add normalised network inputs ``x`` (s||g) and ``x2`` (s'||g) to a batch (or chunk)."""
+        b = dict(b)
+        b["x"], b["x2"] = self.inputs(b["obs"], b["goal"]), self.inputs(b["next_obs"], b["goal"])
+        return b
+
     def critic_loss(self, b: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict]:
         """Squared TD error of every critic against the shared target. Subclasses add terms."""
-        x, x2 = self.inputs(b["obs"], b["goal"]), self.inputs(b["next_obs"], b["goal"])
+        if "x" not in b:
+            b = self.prepare(b)
+        x, x2 = b["x"], b["x2"]
         with torch.no_grad():
             a2 = self.actor_target(x2)
             if self.td3:
@@ -135,7 +143,7 @@ class Agent:
         self.updates += 1
         info = {"critic_loss": loss_c.detach(), "q_mean": aux["q"].mean(), "td_error": aux["td_error"]}
         if not self.td3 or self.updates % self.cfg.policy_delay == 0:
-            x = aux["x"].detach()
+            x = aux["x"]
             pi = self.actor(x)
             loss_a = actor_loss(self.critic.q1(x, pi), pi, self.action_l2)
             self.actor_opt.zero_grad(set_to_none=True)

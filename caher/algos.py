@@ -64,12 +64,19 @@ class OffPolicy:
             self.prioritiser.insert("agent", slots, self.store)
 
     def train(self, n_updates: int) -> dict[str, float]:
+        """``n_updates`` gradient steps. All batches of the cycle are drawn in one vectorised call,
+        moved to the device and normalised once (the normalisers only change in ``observe``)."""
+        if n_updates <= 0:
+            return {}
+        bs = self.cfg.agent.batch_size
+        chunk = self.replay.sample(bs, self.rng, n_batches=n_updates)
+        tensors = self.agent.prepare(to_torch(chunk, self.device))
         sums: dict[str, torch.Tensor] = {}
         counts: dict[str, int] = {}
-        for _ in range(n_updates):
-            batch = self.replay.sample(self.cfg.agent.batch_size, self.rng)
-            info = self.agent.update(to_torch(batch, self.device))
-            self.replay.after_update(batch, info)
+        for i in range(n_updates):
+            sl = slice(i * bs, (i + 1) * bs)
+            info = self.agent.update({k: v[sl] for k, v in tensors.items()})
+            self.replay.after_update({k: v[sl] for k, v in chunk.items()}, info)
             for k in ("critic_loss", "actor_loss", "q_mean"):
                 if k in info:
                     sums[k] = sums.get(k, 0.0) + info[k]

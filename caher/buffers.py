@@ -148,21 +148,27 @@ class Replay:
         probs = self.prioritiser.probs(which) if self.prioritiser is not None else None
         return sample_transitions(store, n, rng, self.reward_fn, self.her, self.relabel_prob, self.lambda_h, probs)
 
-    def sample(self, batch_size: int, rng: np.random.Generator) -> dict[str, np.ndarray]:
+    def sample(self, batch_size: int, rng: np.random.Generator, n_batches: int = 1) -> dict[str, np.ndarray]:
+        """``n_batches`` consecutive batches of ``batch_size`` in one call (one vectorised draw);
+        every batch slice ``[i*batch_size:(i+1)*batch_size]`` has the exact demo:agent split."""
+        total = batch_size * n_batches
         if self.demo_store is None or self.demo_store.size == 0:
-            b = self._sample(self.store, batch_size, rng, "agent")
-            b["is_demo"] = np.zeros(batch_size, bool)
+            b = self._sample(self.store, total, rng, "agent")
+            b["is_demo"] = np.zeros(total, bool)
             return b
         n_demo, n_agent = split_batch(batch_size, self.ratio)
         if self.store.size == 0:
             n_demo, n_agent = batch_size, 0
         parts = []
         if n_demo:
-            parts.append(self._sample(self.demo_store, n_demo, rng, "demo"))
+            parts.append(self._sample(self.demo_store, n_demo * n_batches, rng, "demo"))
         if n_agent:
-            parts.append(self._sample(self.store, n_agent, rng, "agent"))
-        out = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
-        out["is_demo"] = np.arange(batch_size) < n_demo
+            parts.append(self._sample(self.store, n_agent * n_batches, rng, "agent"))
+        out = {}
+        for k in parts[0]:
+            blocks = [p[k].reshape(n_batches, -1, *p[k].shape[1:]) for p in parts]
+            out[k] = np.concatenate(blocks, axis=1).reshape(total, *parts[0][k].shape[1:])
+        out["is_demo"] = np.tile(np.arange(batch_size) < n_demo, n_batches)
         return out
 
     def after_update(self, batch: dict, info: dict) -> None:

@@ -140,6 +140,7 @@ class Trainer:
         }
         checkpoint.save(self.run_dir / CKPT, state)
         checkpoint.save(self.run_dir / POLICY, self.algo.policy_state())
+        self.tracker.log_artifact(self.run_dir / POLICY)
 
     # -- the loop ------------------------------------------------------------------------------
     def evaluate(self, epoch: int) -> dict:
@@ -221,7 +222,6 @@ class Trainer:
                 bar.set_postfix(epoch=epoch, success=f"{success:.2f}", ema=f"{p.ema:.2f}")
                 bar.write(f"epoch {epoch}/{t.epochs}  eval {success:.2f} (ema {p.ema:.2f})  train {m['train/success_rate']:.2f}  "
                           f"steps {p.env_steps}  {p.wall_time_s:.0f}s")
-            self.tracker.log_artifact(self.run_dir / POLICY)
             self.tracker.log_artifact(self.run_dir / "config.yaml")
             if (self.run_dir / "eval_last.npz").exists():
                 self.tracker.log_artifact(self.run_dir / "eval_last.npz")

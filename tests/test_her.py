@@ -94,3 +94,8 @@ def test_batch_mixing_counts_are_exact(rng):
         rep = Replay(store_of(0.0, 5), f, demo_store=store_of(1.0, 3), ratio=ratio)
         b = rep.sample(256, rng)
         assert (b["obs"][:, 0] == 1.0).sum() == n_demo == b["is_demo"].sum()
+        many = rep.sample(256, rng, n_batches=4)  # one draw for a cycle of updates
+        for i in range(4):
+            sl = slice(i * 256, (i + 1) * 256)
+            assert (many["obs"][sl, 0] == 1.0).sum() == n_demo == many["is_demo"][sl].sum()
+            np.testing.assert_array_equal(many["obs"][sl, 0] == 1.0, many["is_demo"][sl])

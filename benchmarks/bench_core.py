@@ -1,0 +1,182 @@
+"""`make bench`: where the time goes, side by side on this machine.
+
+(a) raw FetchPush-v4 env steps/s under random actions;
+(b) the compute ceiling of one TD3 update of this size (bare PyTorch: plain nn.Linear nets, Adam,
+    pre-made tensors, no sampling or normalisation) against ours (the full ``OffPolicy.train``:
+    sampling with HER, normalisation, twin-critic update) per update;
+(c) Stable-Baselines3 TD3 + HerReplayBuffer on the same env, nets, batch and update-to-data ratio
+    (needs ``pip install -e .[bench]``; skipped otherwise);
+(d) our end-to-end epoch (100 episodes, 2000 updates) wall time and its split.
+Ends with one line of ratios. Options: ``--quick`` for a short smoke run, ``--threads N``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from caher.envs import make_env  # noqa: E402
+
+B, H, OBS, G, A = 256, 256, 25, 3, 4
+
+
+def env_steps_per_s(n: int) -> float:
+    env = make_env("FetchPush-v4")
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    t = time.perf_counter()
+    for i in range(n):
+        _, _, term, trunc, _ = env.step(rng.uniform(-1, 1, 4))
+        if term or trunc:
+            env.reset()
+    return n / (time.perf_counter() - t)
+
+
+def bare_update_ms(n: int) -> float:
+    """Plain PyTorch TD3 update: the same matmuls (3x256 actor, two 3x256 critics), nothing else."""
+    def net(i, o):
+        return torch.nn.Sequential(torch.nn.Linear(i, H), torch.nn.ReLU(), torch.nn.Linear(H, H), torch.nn.ReLU(),
+                                   torch.nn.Linear(H, H), torch.nn.ReLU(), torch.nn.Linear(H, o))
+    actor, q1, q2 = net(OBS + G, A), net(OBS + G + A, 1), net(OBS + G + A, 1)
+    at, q1t, q2t = net(OBS + G, A), net(OBS + G + A, 1), net(OBS + G + A, 1)
+    oa = torch.optim.Adam(actor.parameters(), 1e-3)
+    oc = torch.optim.Adam(list(q1.parameters()) + list(q2.parameters()), 1e-3)
+    x, x2, a, r = torch.randn(B, OBS + G), torch.randn(B, OBS + G), torch.rand(B, A) * 2 - 1, -torch.ones(B, 1)
+
+    def step(i):
+        with torch.no_grad():
+            a2 = (torch.tanh(at(x2)) + (0.2 * torch.randn(B, A)).clamp(-0.5, 0.5)).clamp(-1, 1)
+            xa2 = torch.cat([x2, a2], 1)
+            y = (r + 0.98 * torch.min(q1t(xa2), q2t(xa2))).clamp(-50, 0)
+        xa = torch.cat([x, a], 1)
+        loss = (q1(xa) - y).pow(2).mean() + (q2(xa) - y).pow(2).mean()
+        oc.zero_grad()
+        loss.backward()
+        oc.step()
+        if i % 2 == 0:
+            pi = torch.tanh(actor(x))
+            la = -q1(torch.cat([x, pi], 1)).mean() + (pi ** 2).mean()
+            oa.zero_grad()
+            la.backward()
+            oa.step()
+            with torch.no_grad():
+                for m, t in ((actor, at), (q1, q1t), (q2, q2t)):
+                    for p, pt in zip(m.parameters(), t.parameters()):
+                        pt.mul_(0.95).add_(p, alpha=0.05)
+    for i in range(20):
+        step(i)
+    t = time.perf_counter()
+    for i in range(n):
+        step(i)
+    return (time.perf_counter() - t) / n * 1e3
+
+
+def ours_update_ms(n: int) -> float:
+    """Full cost per update of ``OffPolicy.train``: sampling + HER + normalisation + update."""
+    from caher.algos import OffPolicy
+    from caher.config import Config
+    from caher.envs import EnvSpec, EpisodeBatch, reward_fn
+
+    cfg = Config(algo="td3_her")
+    env_batch = EpisodeBatch("FetchPush-v4", 10)
+    spec = EnvSpec.of(env_batch.envs[0])
+    algo = OffPolicy(cfg, spec, reward_fn(env_batch.envs[0]), torch.device("cpu"))
+    rng = np.random.default_rng(0)
+    for k in range(4):
+        algo.observe(env_batch.rollout(lambda o, ag, g: rng.uniform(-1, 1, (len(o), 4)), list(range(k * 10, k * 10 + 10))))
+    algo.train(40)
+    t = time.perf_counter()
+    done = 0
+    while done < n:
+        algo.train(40)
+        done += 40
+    return (time.perf_counter() - t) / done * 1e3
+
+
+def sb3(steps: int, updates: int):
+    """SB3 TD3 + HER: (updates/s of model.train, timesteps/s of learn at our update-to-data ratio)."""
+    try:
+        from stable_baselines3 import TD3, HerReplayBuffer
+        from stable_baselines3.common.noise import NormalActionNoise
+    except ImportError:
+        return None
+    env = make_env("FetchPush-v4")
+    model = TD3("MultiInputPolicy", env, learning_rate=1e-3, buffer_size=100_000, batch_size=B, gamma=0.98, tau=0.05,
+                policy_kwargs=dict(net_arch=[H, H, H]), replay_buffer_class=HerReplayBuffer,
+                replay_buffer_kwargs=dict(n_sampled_goal=4, goal_selection_strategy="future"),
+                action_noise=NormalActionNoise(np.zeros(4), 0.2 * np.ones(4)),
+                learning_starts=1000, train_freq=(5, "step"), gradient_steps=2,  # 0.4 updates/step = ours
+                device="cpu", verbose=0, seed=0)
+    model.learn(total_timesteps=1000)  # fill the buffer
+    t = time.perf_counter()
+    model.train(gradient_steps=updates, batch_size=B)
+    ups = updates / (time.perf_counter() - t)
+    t = time.perf_counter()
+    model.learn(total_timesteps=steps, reset_num_timesteps=False)
+    tps = steps / (time.perf_counter() - t)
+    return ups, tps
+
+
+def ours_epoch(episodes: int, updates_per_cycle: int) -> dict:
+    from caher.config import Config
+    from caher.trainer import Trainer
+    import tempfile
+
+    cfg = Config(algo="td3_her")
+    cfg.train.epochs, cfg.train.episodes_per_epoch, cfg.train.updates_per_cycle = 1, episodes, updates_per_cycle
+    cfg.train.progress, cfg.mlflow.enabled = False, True
+    d = tempfile.mkdtemp(prefix="caher-bench-")
+    cfg.mlflow.tracking_uri = f"sqlite:///{d}/mlruns.db"
+    tr = Trainer(cfg, d)
+    t = time.perf_counter()
+    m = tr.run()
+    m["epoch_wall_s"] = time.perf_counter() - t
+    return m
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--quick", action="store_true", help="short smoke run")
+    ap.add_argument("--threads", type=int, default=1)
+    a = ap.parse_args()
+    torch.set_num_threads(a.threads)
+    q = a.quick
+    print(f"# caher bench {time.strftime('%Y-%m-%d')}  {platform.machine()}  {torch.get_num_threads()} torch threads  "
+          f"torch {torch.__version__}  python {platform.python_version()}")
+    import mujoco
+
+    print(f"# mujoco {mujoco.__version__}, cpu cores {__import__('os').cpu_count()}")
+    sps = env_steps_per_s(500 if q else 5000)
+    print(f"(a) env      FetchPush-v4 random actions: {sps:8.0f} steps/s")
+    n = 100 if q else 1000
+    bare = bare_update_ms(n)
+    ours = ours_update_ms(n)
+    print(f"(b) ceiling  bare PyTorch TD3 update:      {1e3 / bare:8.1f} updates/s ({bare:.2f} ms)")
+    print(f"    ours     OffPolicy.train per update:   {1e3 / ours:8.1f} updates/s ({ours:.2f} ms, incl. sampling+HER)")
+    s = sb3(1000 if q else 5000, 100 if q else 1000)
+    if s:
+        print(f"(c) SB3      TD3+HerReplayBuffer train:    {s[0]:8.1f} updates/s;  learn at 0.4 updates/step: {s[1]:.0f} timesteps/s")
+    else:
+        print("(c) SB3      not installed (pip install -e .[bench])")
+    eps = 10 if q else 100
+    m = ours_epoch(eps, 40)
+    split = {k.split("/")[1]: m[k] for k in m if k.startswith("time/")}
+    print(f"(d) epoch    {eps} episodes, {int(m['updates'])} updates: {m['epoch_wall_s']:.1f}s  "
+          + "  ".join(f"{k} {v:.1f}s" for k, v in split.items()))
+    ratios = [f"ours/ceiling {bare / ours:.2f}"]
+    if s:
+        sb3_epoch = eps * 50 / s[1]
+        ratios = [f"ours/SB3 updates/s {(1e3 / ours) / s[0]:.2f}", f"ours/SB3 epoch time {m['epoch_wall_s'] / sb3_epoch:.2f}"] + ratios
+    print("ratios: " + ", ".join(ratios))
+
+
+if __name__ == "__main__":
+    main()
