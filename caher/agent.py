@@ -11,7 +11,6 @@ import copy
 
 import numpy as np
 import torch
-import torch.nn.functional as F
 
 from .config import AgentConfig, Learner
 from .envs import EnvSpec

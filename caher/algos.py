@@ -22,9 +22,12 @@ class OffPolicy:
 
     agent_cls = Agent
     replay_cls = Replay
+    chunked = True  # draw a cycle's batches in one call (see ``train``)
 
     def __init__(self, cfg: Config, spec: EnvSpec, reward_fn, device: torch.device, demos: dict | None = None):
         self.cfg, self.spec, self.device = cfg, spec, device
+        if type(self) is OffPolicy and cfg.extra:
+            raise ValueError(f"impl=core takes no extra.* settings (got {', '.join(cfg.extra)}): use an algo whose impl reads them (ddpgfd, gail) or drop them")
         self.rng = np.random.default_rng(cfg.seed + 12345)
         self.agent = self.agent_cls(cfg.agent, spec, device, action_l2=cfg.actor.action_l2, seed=cfg.seed)
         self.store = EpisodeStore(spec, cfg.replay.capacity)
@@ -64,24 +67,33 @@ class OffPolicy:
             self.prioritiser.insert("agent", slots, self.store)
 
     def train(self, n_updates: int) -> dict[str, float]:
-        """``n_updates`` gradient steps. All batches of the cycle are drawn in one vectorised call,
-        moved to the device and normalised once (the normalisers only change in ``observe``)."""
+        """``n_updates`` gradient steps. With ``chunked`` all batches of the cycle are drawn in one
+        vectorised call, moved to the device and normalised once (the normalisers only change in
+        ``observe``); without it, one batch per update (prioritised replay needs fresh priorities)."""
         if n_updates <= 0:
             return {}
         bs = self.cfg.agent.batch_size
-        chunk = self.replay.sample(bs, self.rng, n_batches=n_updates)
-        tensors = self.agent.prepare(to_torch(chunk, self.device))
+        if self.chunked:
+            chunk = self.replay.sample(bs, self.rng, n_batches=n_updates)
+            tensors = self.agent.prepare(to_torch(chunk, self.device))
         sums: dict[str, torch.Tensor] = {}
         counts: dict[str, int] = {}
         for i in range(n_updates):
-            sl = slice(i * bs, (i + 1) * bs)
-            info = self.agent.update({k: v[sl] for k, v in tensors.items()})
-            self.replay.after_update({k: v[sl] for k, v in chunk.items()}, info)
+            if self.chunked:
+                sl = slice(i * bs, (i + 1) * bs)
+                batch, tb = {k: v[sl] for k, v in chunk.items()}, {k: v[sl] for k, v in tensors.items()}
+            else:
+                batch = self.replay.sample(bs, self.rng)
+                tb = self.agent.prepare(to_torch(batch, self.device))
+            info = self.agent.update(tb)
+            self.replay.after_update(batch, info)
             for k in ("critic_loss", "actor_loss", "q_mean"):
                 if k in info:
                     sums[k] = sums.get(k, 0.0) + info[k]
                     counts[k] = counts.get(k, 0) + 1
-        return {k: float(v) / counts[k] for k, v in sums.items()}
+        out = {k: float(v) / counts[k] for k, v in sums.items()}
+        out.update(self.replay.stats())
+        return out
 
     def end_epoch(self) -> dict[str, float]:
         """Once per epoch: refit the density model (curiosity) on the stored trajectories."""

@@ -174,6 +174,10 @@ class Replay:
     def after_update(self, batch: dict, info: dict) -> None:
         """Hook for samplers that learn from the update (prioritised replay); no-op here."""
 
+    def stats(self) -> dict[str, float]:
+        """Sampler metrics logged with the training losses (none here)."""
+        return {}
+
 
 def to_torch(batch: dict[str, np.ndarray], device: torch.device) -> dict[str, torch.Tensor]:
     keys = ("obs", "goal", "action", "reward", "next_obs")

@@ -85,3 +85,31 @@ def test_corrupt_checkpoint_gives_one_clear_line(tmp_path):
     assert p.returncode == 2
     assert "corrupt" in p.stderr and "Traceback" not in p.stderr
     assert (run_dir / "policy.pt").is_file()  # nothing saved is lost
+
+
+@pytest.fixture(scope="module")
+def small_demos(tmp_path_factory):
+    from caher.demos import generate, save
+
+    path = tmp_path_factory.mktemp("demos") / "push-6.npz"
+    eps, meta = generate("push", "high", 6, seed=11)
+    save(path, eps, meta)
+    return path
+
+
+def test_td3_caher_with_demos_logs_dataset_identity(tmp_path, small_demos):
+    from caher.demos import dataset_hash
+
+    cli(["algo=td3_caher", "task=push", f"demos.path={small_demos}", *TINY, f"hydra.run.dir={tmp_path}/run"], tmp_path)
+    df = runs(tmp_path)
+    assert df["params.demos.sha256"][0] == dataset_hash(small_demos)
+    assert float(df["params.demos.success_rate"][0]) == 1.0
+    assert df["params.caher.curiosity"][0] == "True" and df["params.caher.lambda_h"][0] == "0.5"
+    assert df["metrics.time/refit_s"][0] > 0
+
+
+def test_bad_ratio_and_wrong_task_demos_fail_clearly(tmp_path, small_demos):
+    p = cli(["algo=td3_caher", "task=push", f"demos.path={small_demos}", "demos.ratio=one-to-one", *TINY], tmp_path, check=False)
+    assert p.returncode == 2 and "demos.ratio" in p.stderr and "Traceback" not in p.stderr
+    p = cli(["algo=td3_caher", "task=pick_and_place", f"demos.path={small_demos}", *TINY], tmp_path, check=False)
+    assert p.returncode == 2 and "FetchPush-v4" in p.stderr and "Traceback" not in p.stderr

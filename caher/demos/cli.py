@@ -1,0 +1,166 @@
+"""``caher-demos``: generate demonstration datasets with the scripted experts.
+
+Usage (``key=value`` arguments)::
+
+    caher-demos task=push quality=high count=2000 seed=0 out=data/demos/my.npz
+    caher-demos task=push quality=low count=2000 seed=0   # no out: the standard path in data_dir
+    caher-demos standard data_dir=data            # all standard sets (see caher.demos.dataset)
+    caher-demos standard data_dir=data counts=2000,200,20 tasks=push
+    caher-demos info path=data/demos/push-high-2000-seed0.npz
+
+Common options: ``n_envs`` (envs stepped in lock step, default 10), ``workers`` (processes,
+default 1), ``progress`` (true/false, default true).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+
+GEN_KEYS = {
+    "task": "push",
+    "quality": "high",
+    "count": "2000",
+    "seed": "0",
+    "out": None,
+    "data_dir": None,
+    "n_envs": "10",
+    "workers": "1",
+    "progress": "true",
+}
+STD_KEYS = {
+    "data_dir": None,
+    "tasks": "push,pick_and_place",
+    "qualities": "high,low",
+    "counts": "2000,200,20,20000",
+    "workers": "1",
+    "progress": "true",
+}
+INFO_KEYS = {"path": None}
+COMMANDS = {None: GEN_KEYS, "standard": STD_KEYS, "info": INFO_KEYS}
+
+
+class UsageError(Exception):
+    pass
+
+
+def parse(argv: list[str]) -> tuple[str | None, dict[str, str]]:
+    """``[command] key=value ...`` -> (command, options with defaults filled in)."""
+    cmd = None
+    if argv and "=" not in argv[0]:
+        cmd = argv[0]
+        if cmd not in COMMANDS:
+            raise UsageError(f"unknown command {cmd!r}: use `caher-demos key=value ...`, `caher-demos standard ...` "
+                             f"or `caher-demos info path=...`")
+        argv = argv[1:]
+    keys = COMMANDS[cmd]
+    opts: dict[str, str] = {}
+    for arg in argv:
+        k, sep, v = arg.partition("=")
+        k = k.lstrip("-").replace("-", "_")
+        if not sep or not k:
+            raise UsageError(f"expected key=value, got {arg!r} (valid keys: {', '.join(keys)})")
+        if k not in keys:
+            raise UsageError(f"unknown key {k!r} for `caher-demos{' ' + cmd if cmd else ''}`: valid keys are "
+                             f"{', '.join(keys)}")
+        opts[k] = v
+    out = {k: v for k, v in keys.items() if v is not None}
+    out.update(opts)
+    if "data_dir" in keys and "data_dir" not in out:
+        out["data_dir"] = os.environ.get("CAHER_DATA", "data")
+    return cmd, out
+
+
+def _int(opts: dict, key: str) -> int:
+    try:
+        return int(opts[key])
+    except ValueError:
+        raise UsageError(f"{key} must be an integer, got {opts[key]!r}") from None
+
+
+def _bool(opts: dict, key: str) -> bool:
+    v = opts[key].lower()
+    if v in ("1", "true", "yes", "on"):
+        return True
+    if v in ("0", "false", "no", "off"):
+        return False
+    raise UsageError(f"{key} must be true or false, got {opts[key]!r}")
+
+
+def _generate(opts: dict) -> None:
+    from caher.demos.dataset import generate, save, standard_path, standard_seed
+    from caher.demos.experts import preset
+
+    task, quality = opts["task"], opts["quality"]
+    count, seed = _int(opts, "count"), _int(opts, "seed")
+    try:
+        preset(task, quality)
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+    if "out" in opts:
+        out = opts["out"]
+    elif count in (2000, 20000) and seed == standard_seed(count):
+        out = standard_path(opts["data_dir"], task, quality, count)  # the same file `standard` builds
+    else:
+        raise UsageError("give out=<file.npz> (only the standard sets count=2000 seed=0 and count=20000 seed=1 "
+                         "have a default path)")
+    t0 = time.perf_counter()
+    eps, meta = generate(task, quality, count, seed, n_envs=_int(opts, "n_envs"),
+                         progress=_bool(opts, "progress"), workers=_int(opts, "workers"))
+    path = save(out, eps, meta)
+    dt = time.perf_counter() - t0
+    print(f"wrote {path}: {count} {meta['quality']}-quality episodes of {meta['env_id']} (seed {seed}), "
+          f"measured success rate {meta['success_rate']:.3f}, {dt:.1f} s")
+
+
+def _standard(opts: dict) -> None:
+    from caher.demos.dataset import STANDARD_COUNTS, ensure_standard, read_metadata
+
+    counts = [int(c) for c in opts["counts"].split(",") if c]
+    bad = [c for c in counts if c not in STANDARD_COUNTS]
+    if bad:
+        raise UsageError(f"counts {bad} are not standard: use a subset of {','.join(map(str, STANDARD_COUNTS))}")
+    # 2000 before its subsets; order otherwise as given.
+    counts = sorted(set(counts), key=lambda c: (c in (20, 200), counts.index(c)))
+    t_all = time.perf_counter()
+    for task in [t for t in opts["tasks"].split(",") if t]:
+        for q in [q for q in opts["qualities"].split(",") if q]:
+            for c in counts:
+                t0 = time.perf_counter()
+                path = ensure_standard(opts["data_dir"], task, q, c, log=print, workers=_int(opts, "workers"),
+                                       progress=_bool(opts, "progress"))
+                meta = read_metadata(path)
+                print(f"{path}: success rate {meta['success_rate']:.3f} ({time.perf_counter() - t0:.1f} s)")
+    print(f"standard demo sets ready in {opts['data_dir']}/demos ({time.perf_counter() - t_all:.0f} s)")
+
+
+def _info(opts: dict) -> None:
+    from caher.demos.dataset import dataset_hash, load
+
+    if "path" not in opts:
+        raise UsageError("info needs path=<file.npz>")
+    eps, meta = load(opts["path"])
+    meta = dict(meta, sha256=dataset_hash(opts["path"]))
+    print(json.dumps(meta, indent=2, sort_keys=True))
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if any(a in ("-h", "--help", "help") for a in argv):
+        print(__doc__.strip())
+        return 0
+    from caher.demos.dataset import DemoDataError
+
+    try:
+        cmd, opts = parse(argv)
+        {None: _generate, "standard": _standard, "info": _info}[cmd](opts)
+    except (UsageError, DemoDataError, ValueError) as e:
+        print(f"caher-demos: error: {e}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

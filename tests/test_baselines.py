@@ -1,0 +1,321 @@
+"""Baselines of Tables 1-2 (DDPG, DDPG+HER, DDPGfD, GAIL): each runs a tiny epoch through the
+shared trainer on both tasks and logs the standard metrics; DDPGfD's priorities and n-step targets,
+and GAIL's discriminator and reward, are checked on hand-made data."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import mlflow
+import numpy as np
+import pytest
+import torch
+
+from baselines.ddpgfd import DDPGfD, NStepAgent, PrioritisedReplay, SumTree, n_step_fields, n_step_target
+from baselines.gail import GAIL, gae, gail_reward
+from caher import checkpoint, policy
+from caher.algos import OffPolicy, build
+from caher.buffers import EpisodeStore
+from caher.config import AgentConfig
+from caher.envs import EnvSpec, EpisodeBatch, make_env, reward_fn
+from caher.trainer import Trainer, load_demos
+from experiments.train import compose
+
+ROOT = Path(__file__).parents[1]
+TINY = ["train.epochs=1", "train.episodes_per_epoch=2", "train.updates_per_cycle=3", "train.eval_episodes=1",
+        "train.progress=false"]
+STANDARD = ("eval/success_rate", "eval/success_rate_ema", "eval/final_distance", "train/success_rate",
+            "train/critic_loss", "train/actor_loss", "train/q_mean", "env_steps", "episodes", "updates", "wall_time_s")
+USES_DEMOS = {"ddpgfd", "gail"}
+
+
+@pytest.fixture(scope="module")
+def demo_files(tmp_path_factory):
+    """Three scripted high-quality demos per task (the standard 2000-episode sets are not built here)."""
+    from caher import demos
+
+    d = tmp_path_factory.mktemp("demos")
+    out = {}
+    for task in ("push", "pick_and_place"):
+        eps, meta = demos.generate(task, "high", 3, seed=0)
+        out[task] = demos.save(d / f"{task}-high-3.npz", eps, meta)
+    return out
+
+
+def cfg_for(algo, task, demo_files, *extra):
+    ov = [f"algo={algo}", f"task={task}", *TINY, "mlflow.enabled=false", *extra]
+    if algo in USES_DEMOS:
+        ov.append(f"demos.path={demo_files[task]}")
+    return compose(ov)
+
+
+# ---------------------------------------------------------------------------------------------
+# Every algorithm through the shared trainer
+
+
+@pytest.mark.parametrize("task", ["push", "pick_and_place"])
+@pytest.mark.parametrize("algo", ["ddpg", "ddpg_her", "ddpgfd", "gail"])
+def test_tiny_epoch_logs_standard_metrics(algo, task, demo_files, tmp_path):
+    cfg = cfg_for(algo, task, demo_files)
+    assert cfg.impl == {"ddpgfd": "ddpgfd", "gail": "gail"}.get(algo, "core")
+    tr = Trainer(cfg, tmp_path)
+    tr.run()
+    (m,) = tr.history
+    for k in STANDARD:
+        assert k in m and np.isfinite(m[k]), k
+    assert m["env_steps"] == 2 * 50 and m["episodes"] == 2
+    assert m["updates"] == (3 if algo != "gail" else 10)  # gail: 10 PPO epochs x 1 minibatch of 64
+    if algo == "ddpgfd":
+        assert 0 < m["train/demo_share"] < 1
+    if algo == "gail":
+        for k in ("train/disc_loss", "train/disc_acc", "train/gail_reward", "train/entropy"):
+            assert k in m, k
+    # the policy file is the shared format, and the checkpoint restores into a fresh algorithm
+    pol = policy.load(tmp_path / "policy.pt")
+    env = make_env(cfg.task.env_id)
+    obs, _ = env.reset(seed=1)
+    np.testing.assert_allclose(pol.act(obs), tr.algo.act(obs["observation"][None], obs["achieved_goal"][None],
+                                                        obs["desired_goal"][None], explore=False)[0], atol=1e-5)
+    env.close()
+    ck = checkpoint.load(tmp_path / "checkpoint.pt")
+    fresh = build(cfg, tr.spec, tr.reward_fn, tr.device, load_demos(cfg, tr.spec)[0])
+    fresh.load_state_dict(ck["algo"])
+    assert fresh.agent.updates == tr.algo.agent.updates
+
+
+def test_cli_ddpgfd_logs_to_mlflow_and_bad_extra_key_is_one_line(tmp_path, demo_files):
+    def cli(*args):
+        cmd = [sys.executable, "-m", "experiments.train", *args, f"mlflow.tracking_uri=sqlite:///{tmp_path}/mlruns.db"]
+        return subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, timeout=600)
+
+    p = cli("algo=ddpgfd", "task=push", f"demos.path={demo_files['push']}", *TINY, f"hydra.run.dir={tmp_path}/run")
+    assert p.returncode == 0, p.stderr[-3000:]
+    mlflow.set_tracking_uri(f"sqlite:///{tmp_path}/mlruns.db")
+    df = mlflow.search_runs(experiment_names=["caher"])
+    assert len(df) == 1 and df["params.impl"][0] == "ddpgfd" and df["params.extra.n_step"][0] == "10"
+    for k in (*STANDARD, "train/demo_share", "train/per_beta"):
+        assert f"metrics.{k}" in df.columns, k
+    p = cli("algo=ddpgfd", "task=push", f"demos.path={demo_files['push']}", "+extra.nstep=3", *TINY,
+            f"hydra.run.dir={tmp_path}/bad")
+    assert p.returncode == 2
+    assert "extra.nstep" in p.stderr and "extra.n_step" in p.stderr and "Traceback" not in p.stderr
+
+
+# ---------------------------------------------------------------------------------------------
+# Relabelling switches
+
+SPEC = EnvSpec("FetchPush-v4", 6, 3, 4, 5)
+
+
+def dist_reward(ag, g):
+    return -(np.linalg.norm(ag - g, axis=-1) > 0.05).astype(np.float32)
+
+
+def random_episodes(n, rng, T=5, spec=SPEC):
+    return {
+        "observation": rng.normal(size=(n, T + 1, spec.obs_dim)).astype(np.float32),
+        "achieved_goal": rng.normal(size=(n, T + 1, spec.goal_dim)).astype(np.float32),
+        "desired_goal": np.repeat(rng.normal(size=(n, 1, spec.goal_dim)), T + 1, 1).astype(np.float32),
+        "action": rng.uniform(-1, 1, (n, T, spec.act_dim)).astype(np.float32),
+    }
+
+
+@pytest.mark.parametrize("algo, relabels", [("ddpg", False), ("ddpg_her", True), ("ddpgfd", False)])
+def test_only_her_presets_relabel_goals(algo, relabels, rng, demo_files):
+    cfg = compose([f"algo={algo}", "demos.count=0", "mlflow.enabled=false"])
+    algo_ = (DDPGfD if cfg.impl == "ddpgfd" else OffPolicy)(cfg, SPEC, dist_reward, torch.device("cpu"))
+    algo_.observe(random_episodes(8, rng))
+    b = algo_.replay.sample(512, rng)
+    assert b["relabelled"].any() == relabels
+    if not relabels:
+        np.testing.assert_array_equal(b["goal"], algo_.store.g[b["ep"], b["t"]])
+        np.testing.assert_array_equal(b["reward"], dist_reward(algo_.store.ag[b["ep"], b["t"] + 1], b["goal"]))
+
+
+# ---------------------------------------------------------------------------------------------
+# DDPGfD
+
+
+def make_per(rng, n_demo=4, n_agent=4, **kw):
+    demo = EpisodeStore(SPEC, n_demo * SPEC.horizon)
+    demo.add(random_episodes(n_demo, rng))
+    store = EpisodeStore(SPEC, 100 * SPEC.horizon)
+    kw = {"alpha": 0.5, "beta0": 0.4, "beta_steps": 10, "eps": 1e-3, "eps_demo": 1.0, "n_step": 3, **kw}
+    rep = PrioritisedReplay(store, dist_reward, demo_store=demo, gamma=0.9, **kw)
+    rep.added(store.add(random_episodes(n_agent, rng)))
+    return rep
+
+
+def test_sum_tree_samples_proportionally(rng):
+    t = SumTree(6)
+    t.update(np.arange(6), np.array([1.0, 0.0, 3.0, 0.0, 0.0, 4.0]))
+    assert t.total == 8.0
+    freq = np.bincount(t.find(rng.random(80_000) * t.total), minlength=6) / 80_000
+    np.testing.assert_allclose(freq, [1 / 8, 0, 3 / 8, 0, 0, 4 / 8], atol=0.01)
+    t.update(np.array([2, 2]), np.array([0.0, 0.0]))  # duplicates: last write wins
+    assert t.total == 5.0 and 2 not in t.find(rng.random(1000) * t.total)
+
+
+def test_demo_transitions_keep_higher_priority_at_equal_td_error(rng):
+    rep = make_per(rng)
+    b = rep.sample(64, rng)
+    assert b["is_demo"].any() and (~b["is_demo"]).any()
+    td = torch.full((64,), 0.5)
+    rep.after_update(b, {"td_error": td})
+    leaves = rep.tree.leaves[b["idx"]]
+    np.testing.assert_allclose(leaves[b["is_demo"]], (0.5 + 1e-3 + 1.0) ** 0.5)
+    np.testing.assert_allclose(leaves[~b["is_demo"]], (0.5 + 1e-3) ** 0.5)
+    assert leaves[b["is_demo"]].min() > leaves[~b["is_demo"]].max()
+    # Same TD error everywhere: demo transitions are drawn more often per transition.
+    all_idx = np.arange(rep.n_valid)
+    is_demo = all_idx < rep.n_demo
+    rep.after_update({"idx": all_idx, "is_demo": is_demo}, {"td_error": np.full(rep.n_valid, 0.5)})
+    s = rep.sample(20_000, rng)
+    per_demo = s["is_demo"].mean() / is_demo.mean()
+    per_agent = (~s["is_demo"]).mean() / (~is_demo).mean()
+    assert per_demo / per_agent == pytest.approx(((1.501) / 0.501) ** 0.5, rel=0.05)
+    # importance weights: (p_min / p_i)^beta, the largest equal to 1
+    w_agent, w_demo = s["weights"][~s["is_demo"]], s["weights"][s["is_demo"]]
+    np.testing.assert_allclose(w_agent, 1.0)
+    beta = rep.beta0 + (1 - rep.beta0) * 1 / 10  # one batch drawn before this one, beta_steps = 10
+    np.testing.assert_allclose(w_demo, ((0.501 / 1.501) ** 0.5) ** beta, rtol=1e-5)
+    # a new agent episode enters at the largest priority seen
+    slots = rep.store.add(random_episodes(1, rng))
+    rep.added(slots)
+    assert rep.tree.leaves[rep.n_demo + slots[0] * 5] == pytest.approx(1.501 ** 0.5)
+
+
+def hand_made_store():
+    """One episode, T = 5: the achieved goal is on the goal after steps 2 and 3 only, so the
+    rewards of steps 0..4 are [-1, -1, 0, 0, -1]."""
+    st = EpisodeStore(SPEC, 5)
+    far, goal = np.array([1.0, 0, 0]), np.zeros(3)
+    ag = np.stack([far, far, far, goal, goal, far]).astype(np.float32)
+    st.add({"observation": np.arange(6, dtype=np.float32)[None, :, None].repeat(6, 2),
+            "achieved_goal": ag[None], "desired_goal": np.zeros((1, 6, 3), np.float32),
+            "action": np.zeros((1, 5, 4), np.float32)})
+    return st
+
+
+def test_n_step_fields_on_hand_made_episode():
+    st = hand_made_store()
+    t = np.arange(5)
+    ep = np.zeros(5, int)
+    f = n_step_fields(st, ep, t, st.g[ep, t], np.zeros(5, bool), dist_reward, n=3, gamma=0.9)
+    # t=0: -1 - 0.9 + 0;  t=1: -1 + 0 + 0;  t=2: 0 + 0 - 0.81;  t=3 (2 steps left): 0 - 0.9;  t=4: -1
+    np.testing.assert_allclose(f["n_reward"], [-1.9, -1.0, -0.81, -0.9, -1.0], rtol=1e-6)
+    np.testing.assert_allclose(f["n_next_obs"][:, 0], [3, 4, 5, 5, 5])  # obs_t == t here
+    np.testing.assert_allclose(f["n_discount"], [0.729, 0.729, 0.729, 0.81, 0.9], rtol=1e-6)
+    y = n_step_target(torch.tensor(f["n_reward"]), torch.full((1, 5), -2.0), torch.tensor(f["n_discount"]), 0.9)
+    np.testing.assert_allclose(y.numpy(), f["n_reward"] - 2.0 * f["n_discount"], rtol=1e-6)
+    # the replay's batches carry the same fields
+    rep = PrioritisedReplay(st, dist_reward, demo_store=None, gamma=0.9, n_step=3)
+    rep.added(np.array([0]))
+    b = rep.sample(64, np.random.default_rng(0))
+    np.testing.assert_allclose(b["n_reward"], f["n_reward"][b["t"]], rtol=1e-6)
+    np.testing.assert_allclose(b["n_discount"], f["n_discount"][b["t"]], rtol=1e-6)
+
+
+def test_n_step_critic_loss_is_one_step_plus_lambda_n_step(rng):
+    ag = NStepAgent(AgentConfig(learner="ddpg"), SPEC, torch.device("cpu"))
+    B = 16
+    b = {"obs": torch.randn(B, 6), "goal": torch.randn(B, 3), "action": torch.rand(B, 4) * 2 - 1,
+         "reward": -torch.ones(B), "next_obs": torch.randn(B, 6), "n_reward": -torch.rand(B) * 3,
+         "n_next_obs": torch.randn(B, 6), "n_discount": torch.full((B,), 0.98**3), "weights": torch.rand(B)}
+    ag.lambda_n = 0.0
+    one_step, _ = ag.critic_loss(b)
+    ag.lambda_n = 0.7
+    loss, aux = ag.critic_loss(b)
+    with torch.no_grad():
+        xn = ag.inputs(b["n_next_obs"], b["goal"])
+        yn = (b["n_reward"] + b["n_discount"] * ag.critic_target(xn, ag.actor_target(xn))[0]).clamp(-50, 0)
+        q = ag.critic(ag.inputs(b["obs"], b["goal"]), b["action"])[0]
+        n_term = (b["weights"] * (yn - q) ** 2).mean()
+    torch.testing.assert_close(loss.detach(), one_step.detach() + 0.7 * n_term)
+    assert aux["td_error"].shape == (B,)
+
+
+def test_ddpgfd_priorities_survive_a_weights_only_checkpoint(rng, demo_files, tmp_path):
+    cfg = compose(["algo=ddpgfd", "demos.count=0", "mlflow.enabled=false", "train.updates_per_cycle=2"])
+    a = DDPGfD(cfg, SPEC, dist_reward, torch.device("cpu"), demos=random_episodes(3, rng))
+    a.observe(random_episodes(2, rng))
+    a.train(4)
+    checkpoint.save(tmp_path / "ck.pt", {"algo": a.state_dict()})
+    b = DDPGfD(cfg, SPEC, dist_reward, torch.device("cpu"), demos=random_episodes(3, rng))
+    b.load_state_dict(checkpoint.load(tmp_path / "ck.pt")["algo"])
+    np.testing.assert_array_equal(a.replay.tree.tree, b.replay.tree.tree)
+    assert b.replay.samples == 4 and b.replay.max_priority == a.replay.max_priority
+
+
+def test_ddpgfd_rejects_unknown_extra_key_naming_valid_ones():
+    cfg = compose(["algo=ddpgfd", "demos.count=0", "+extra.bogus=1"])
+    with pytest.raises(ValueError, match=r"extra\.bogus.*extra\.n_step"):
+        DDPGfD(cfg, SPEC, dist_reward, torch.device("cpu"))
+
+
+# ---------------------------------------------------------------------------------------------
+# GAIL
+
+
+@pytest.fixture(scope="module")
+def gail_push(demo_files):
+    from caher import demos
+
+    cfg = compose(["algo=gail", "task=push", f"demos.path={demo_files['push']}", "mlflow.enabled=false"])
+    env = make_env("FetchPush-v4")
+    spec = EnvSpec.of(env)
+    eps, _ = demos.load(demo_files["push"], env_spec=spec)
+    g = GAIL(cfg, spec, reward_fn(env), torch.device("cpu"), eps)
+    env.close()
+    return g, spec
+
+
+def test_gail_discriminator_separates_demos_from_random_transitions(gail_push):
+    g, spec = gail_push
+    batch = EpisodeBatch("FetchPush-v4", 2)
+    r = np.random.default_rng(0)
+    ep = batch.rollout(lambda o, ag, goal: r.uniform(-1, 1, (o.shape[0], 4)), [11, 12])
+    batch.close()
+    T = spec.horizon
+    x = g.agent.inputs(ep["observation"][:, :T].reshape(-1, spec.obs_dim), ep["desired_goal"][:, :T].reshape(-1, 3))
+    a = torch.as_tensor(ep["action"].reshape(-1, 4))
+    for _ in range(60):
+        g.disc_step(x, a)
+    with torch.no_grad():
+        xd = g.agent.inputs(g.demo_obs, g.demo_goal)
+        ad = torch.as_tensor(g.demo_act)
+        acc = 0.5 * ((g.agent.disc_logits(xd, ad) > 0).float().mean() + (g.agent.disc_logits(x, a) < 0).float().mean())
+    assert acc > 0.9
+    # reward = -log(1 - D), D = sigmoid(logit) = P(demo): higher on demo transitions
+    with torch.no_grad():
+        logit = g.agent.disc_logits(x, a)
+        torch.testing.assert_close(g.reward(x, a), -torch.log1p(-torch.sigmoid(logit)), rtol=1e-4, atol=1e-5)
+        assert g.reward(xd, ad).mean() > g.reward(x, a).mean()
+    torch.testing.assert_close(gail_reward(torch.tensor([0.0, 30.0])), torch.tensor([float(np.log(2.0)), 30.0]))
+
+
+def test_gail_acts_by_gaussian_around_the_tanh_actor_and_keeps_raw_samples(gail_push):
+    g, spec = gail_push
+    r = np.random.default_rng(1)
+    obs, goal = r.normal(size=(5000, spec.obs_dim)).astype(np.float32), r.normal(size=(5000, 3)).astype(np.float32)
+    mean = g.act(obs, None, goal, explore=False)
+    assert np.abs(mean).max() <= 1
+    g._pending = []
+    a = g.act(obs, None, goal, explore=True, rng=r)
+    raw = g._pending[-1]
+    g._pending = []
+    np.testing.assert_array_equal(a, np.clip(raw, -1, 1))
+    assert np.std(raw - mean) == pytest.approx(g.opts["init_std"], rel=0.05)
+
+
+def test_gae_on_hand_made_rewards():
+    adv, ret = gae(torch.tensor([[1.0, 1.0]]), torch.tensor([[0.5, 0.0]]), torch.tensor([2.0]), gamma=0.5, lam=1.0)
+    # t=1: 1 + 0.5*2 - 0 = 2;  t=0: delta 1 + 0.5*0 - 0.5 = 0.5, + 0.5*2 = 1.5
+    torch.testing.assert_close(adv, torch.tensor([[1.5, 2.0]]))
+    torch.testing.assert_close(ret, torch.tensor([[2.0, 2.0]]))
+
+
+def test_gail_needs_demos():
+    cfg = compose(["algo=gail", "demos.count=0"])
+    with pytest.raises(ValueError, match="demos"):
+        GAIL(cfg, SPEC, dist_reward, torch.device("cpu"))
