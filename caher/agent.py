@@ -144,9 +144,12 @@ class Agent:
         if not self.td3 or self.updates % self.cfg.policy_delay == 0:
             x = aux["x"]
             pi = self.actor(x)
+            # Frozen critic: backward then computes action gradients only, not critic weight grads.
+            self.critic.requires_grad_(False)
             loss_a = actor_loss(self.critic.q1(x, pi), pi, self.action_l2)
             self.actor_opt.zero_grad(set_to_none=True)
             loss_a.backward()
+            self.critic.requires_grad_(True)
             self.actor_opt.step()
             self.soft_update()
             info["actor_loss"] = loss_a.detach()
