@@ -9,6 +9,7 @@ rarest most likely, the most common still > 0.
 
 from __future__ import annotations
 
+import logging
 import time
 import warnings
 
@@ -16,10 +17,13 @@ import numpy as np
 import torch
 from scipy.stats import rankdata
 
+log = logging.getLogger("caher")
+
 
 def trajectory_features(ag: np.ndarray) -> np.ndarray:
-    """(E, T+1, d) achieved goals -> (E, (T+1)*d) features."""
-    return ag.reshape(ag.shape[0], -1)
+    """(E, T+1, d) achieved goals -> (E, (T+1)*d) float64 features (float32 fits can fail on the
+    near-constant coordinates of an object resting on the table)."""
+    return ag.reshape(ag.shape[0], -1).astype(np.float64)
 
 
 def normalised_density(log_density: np.ndarray) -> np.ndarray:
@@ -39,14 +43,20 @@ def rank_probabilities(log_density: np.ndarray) -> np.ndarray:
     return ranks / ranks.sum()
 
 
+# Variance floor (m^2) added to every component: (3 mm)^2, far below the spread of trajectories
+# but enough to keep components of coordinates that barely move (an untouched object) well-posed.
+REG_COVAR = 1e-5
+
+
 def make_model(kind: str, n_components: int, seed: int, covariance: str = "diag"):
     from sklearn.mixture import BayesianGaussianMixture, GaussianMixture
 
     if kind == "bayesian":
         return BayesianGaussianMixture(n_components=n_components, weight_concentration_prior_type="dirichlet_distribution",
-                                       covariance_type=covariance, max_iter=100, random_state=seed)
+                                       covariance_type=covariance, max_iter=100, reg_covar=REG_COVAR, random_state=seed)
     if kind == "gmm":
-        return GaussianMixture(n_components=n_components, covariance_type=covariance, max_iter=100, random_state=seed)
+        return GaussianMixture(n_components=n_components, covariance_type=covariance, max_iter=100, reg_covar=REG_COVAR,
+                               random_state=seed)
     raise ValueError(f"caher.density_model={kind!r} is unknown: use bayesian or gmm")
 
 
@@ -99,7 +109,11 @@ class CuriosityPrioritiser:
         model = make_model(self.kind, self.n_components, self.seed + self.fits, self.covariance)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # ConvergenceWarning on tiny or degenerate buffers
-            model.fit(feats)
+            try:
+                model.fit(feats)
+            except ValueError as e:  # ill-conditioned data: keep the last model rather than stop the run
+                log.warning("density refit failed (%s); keeping the previous model", str(e).splitlines()[0][:120])
+                return {"time/density_fit_s": time.perf_counter() - t0, "density/refit_failed": 1.0}
         self.model, self.fits = model, self.fits + 1
         t_fit = time.perf_counter() - t0
         for k, s in stores.items():

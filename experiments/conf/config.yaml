@@ -1,7 +1,7 @@
 # Primary config. The schema (every key, type and default) is caher/config.py:Config.
 defaults:
   - schema
-  - algo: td3_her
+  - algo: td3_caher
   - task: push
   - _self_
 
