@@ -11,7 +11,15 @@ import pytest
 from caher.demos import dataset as ds
 from caher.demos.cli import main as cli_main
 from caher.demos.cli import parse
-from caher.demos.dataset import DemoDataError, ensure_standard, generate, load, save, standard_path, subset
+from caher.demos.dataset import (
+    DemoDataError,
+    ensure_standard,
+    generate,
+    load,
+    save,
+    standard_path,
+    subset,
+)
 from caher.demos.experts import TARGET_SUCCESS, make_expert
 from caher.envs import EnvSpec, make_env
 

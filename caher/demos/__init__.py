@@ -17,11 +17,11 @@ from caher.demos.experts import PRESETS, Expert, ExpertParams, make_expert, pres
 
 __all__ = [
     "FORMAT_VERSION",
+    "PRESETS",
     "STANDARD_COUNTS",
     "DemoDataError",
     "Expert",
     "ExpertParams",
-    "PRESETS",
     "dataset_hash",
     "ensure_standard",
     "generate",

@@ -112,7 +112,7 @@ def _generate(opts: dict) -> None:
     path = save(out, eps, meta)
     dt = time.perf_counter() - t0
     print(f"wrote {path}: {count} {meta['quality']}-quality episodes of {meta['env_id']} (seed {seed}), "
-          f"measured success rate {meta['success_rate']:.3f}, {dt:.1f} s")
+          f"measured success rate {meta['success_rate']:.4f}, {dt:.1f} s")
 
 
 def _standard(opts: dict) -> None:
@@ -132,7 +132,7 @@ def _standard(opts: dict) -> None:
                 path = ensure_standard(opts["data_dir"], task, q, c, log=print, workers=_int(opts, "workers"),
                                        progress=_bool(opts, "progress"))
                 meta = read_metadata(path)
-                print(f"{path}: success rate {meta['success_rate']:.3f} ({time.perf_counter() - t0:.1f} s)")
+                print(f"{path}: success rate {meta['success_rate']:.4f} ({time.perf_counter() - t0:.1f} s)")
     print(f"standard demo sets ready in {opts['data_dir']}/demos ({time.perf_counter() - t_all:.0f} s)")
 
 
@@ -141,7 +141,7 @@ def _info(opts: dict) -> None:
 
     if "path" not in opts:
         raise UsageError("info needs path=<file.npz>")
-    eps, meta = load(opts["path"])
+    _, meta = load(opts["path"])
     meta = dict(meta, sha256=dataset_hash(opts["path"]))
     print(json.dumps(meta, indent=2, sort_keys=True))
 

@@ -56,9 +56,10 @@ import re
 import tempfile
 import time
 import zipfile
+import zlib
+from collections.abc import Callable
 from importlib import metadata as importlib_metadata
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
@@ -73,6 +74,8 @@ STANDARD_TASKS = ("push", "pick_and_place")
 STANDARD_QUALITIES = ("high", "low")
 ARRAYS = ("observation", "achieved_goal", "desired_goal", "action", "success", "seed", "flaw")
 _ZIP_DATE = (1980, 1, 1, 0, 0, 0)
+# What reading a damaged or foreign file can raise (numpy, zipfile, zlib).
+_READ_ERRORS = (OSError, ValueError, EOFError, KeyError, TypeError, zipfile.BadZipFile, zlib.error)
 
 
 class DemoDataError(ValueError):
@@ -241,14 +244,14 @@ def save(path: str | os.PathLike, episodes: dict[str, np.ndarray], metadata: dic
     arrays["metadata"] = np.array(meta_json)
     fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
     try:
-        with os.fdopen(fd, "wb") as fh:
-            with zipfile.ZipFile(fh, "w", compression=zipfile.ZIP_DEFLATED, allowZip64=True) as zf:
-                for name, arr in arrays.items():
-                    info = zipfile.ZipInfo(name + ".npy", date_time=_ZIP_DATE)
-                    info.compress_type = zipfile.ZIP_DEFLATED
-                    info.external_attr = 0o644 << 16
-                    with zf.open(info, "w", force_zip64=True) as f:
-                        np.lib.format.write_array(f, arr, allow_pickle=False)
+        with os.fdopen(fd, "wb") as fh, zipfile.ZipFile(fh, "w", zipfile.ZIP_DEFLATED, allowZip64=True) as zf:
+            for name, arr in arrays.items():
+                info = zipfile.ZipInfo(name + ".npy", date_time=_ZIP_DATE)
+                info.compress_type = zipfile.ZIP_DEFLATED
+                info.external_attr = 0o644 << 16
+                with zf.open(info, "w", force_zip64=True) as f:
+                    np.lib.format.write_array(f, arr, allow_pickle=False)
+        os.chmod(tmp, 0o644)  # mkstemp makes it 0600
         os.replace(tmp, path)
     except BaseException:
         try:
@@ -291,7 +294,7 @@ def _open(path: str | os.PathLike):
         )
     try:
         return path, np.load(path, allow_pickle=False), None
-    except Exception as e:  # zipfile.BadZipFile, ValueError, OSError, EOFError ...
+    except _READ_ERRORS as e:
         return path, None, _corrupt(path, f"{type(e).__name__}: {e}")
 
 
@@ -301,7 +304,7 @@ def _parse_meta(path: Path, z) -> dict:
     try:
         raw = z["metadata"]
         meta = json.loads(str(raw[()]))
-    except Exception as e:
+    except (*_READ_ERRORS, json.JSONDecodeError) as e:
         raise _corrupt(path, f"unreadable metadata: {type(e).__name__}: {e}") from None
     if not isinstance(meta, dict):
         raise _corrupt(path, "metadata is not a JSON object")
@@ -388,7 +391,7 @@ def load(path: str | os.PathLike, env_spec=None) -> tuple[dict[str, np.ndarray],
             for k in z.files:
                 if k != "metadata":
                     episodes[k] = z[k]
-        except Exception as e:
+        except _READ_ERRORS as e:
             raise _corrupt(path, f"{type(e).__name__}: {e}", meta) from None
     _check_arrays(episodes, str(path), fix=f"delete it and rerun {_rebuild_hint(path, meta)}", meta=meta)
     return episodes, meta
@@ -486,28 +489,28 @@ def ensure_standard(
                        "subset_seed": SUBSET_SEED},
         )
         save(path, sub, meta)
-        log(f"built demo set {path} ({count}-episode subset of {parent.name}, success {meta['success_rate']:.3f})")
+        log(f"built demo set {path} ({count}-episode subset of {parent.name}, success {meta['success_rate']:.4f})")
         return path
     log(f"building demo set {path} ({count} {quality}-quality {task} episodes, seed {standard_seed(count)}; "
         f"once, then cached) ...")
     t0 = time.perf_counter()
     eps, meta = generate(task, quality, count, standard_seed(count), progress=progress, workers=workers)
     save(path, eps, meta)
-    log(f"built demo set {path}: success {meta['success_rate']:.3f} in {time.perf_counter() - t0:.0f} s")
+    log(f"built demo set {path}: success {meta['success_rate']:.4f} in {time.perf_counter() - t0:.0f} s")
     return path
 
 
 __all__ = [
-    "DemoDataError",
     "FORMAT_VERSION",
     "STANDARD_COUNTS",
+    "DemoDataError",
     "dataset_hash",
     "ensure_standard",
+    "expert_rng",
     "generate",
     "load",
     "read_metadata",
     "reset_seed",
-    "expert_rng",
     "save",
     "standard_path",
     "subset",

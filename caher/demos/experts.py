@@ -40,8 +40,8 @@ paper's demo data (see the table's comments).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass
-from typing import Sequence
 
 import numpy as np
 
@@ -75,25 +75,27 @@ class ExpertParams:
         return {k: list(v) if isinstance(v, tuple) else v for k, v in d.items()}
 
 
-# Named presets, one row per (task, quality). ``flaw_prob`` is the calibrated knob (the episodes'
-# flaw draws are nested in it, so the rate is monotone in it); everything else was fixed first.
-# Success rates measured over the standard 2000-episode sets (seed 0; mujoco 3.11.0,
-# gymnasium-robotics 1.4.2), target in brackets, and the rate of the flawed episodes alone:
+# Named presets, one row per (task, quality). ``flaw_prob`` is the calibrated knob: an episode is
+# flawed when its first draw is below it, so raising it only adds flawed episodes and the success
+# rate is monotone in it; everything else was fixed first. Rates measured over the standard
+# 2000-episode sets (seed 0; mujoco 3.11.0, gymnasium-robotics 1.4.2), target in brackets; "flawed"
+# and "clean" are the same 2000 episodes with flaw_prob forced to 1 and 0. One 2000-episode set
+# takes 95-120 s on one CPU core.
 PRESETS: dict[tuple[str, str], ExpertParams] = {
-    # 0.9965 (0.996); flawed episodes succeed 0.31, clean ones 1.000.
+    # 0.9965 (0.996); flawed 0.308, clean 1.000.
     ("push", "high"): ExpertParams(noise=0.02, flaw_prob=0.004, flaws=FLAW_KINDS["push"]),
-    # 0.588 (0.587); flawed 0.31, clean 0.98.
+    # 0.5880 (0.587); flawed 0.315, clean 0.983.
     ("push", "low"): ExpertParams(noise=0.1, pause_prob=0.03, flaw_prob=0.58, flaws=FLAW_KINDS["push"]),
-    # 0.9845 (0.985); flawed 0.29, clean 1.000.
+    # 0.9845 (0.985); flawed 0.287, clean 1.000.
     ("pick_and_place", "high"): ExpertParams(
         noise=0.02, flaw_prob=0.014, flaws=FLAW_KINDS["pick_and_place"], offset=(0.03, 0.05), drop_frac=(0.1, 0.7)
     ),
-    # 0.5285 (0.529); flawed 0.26, clean 1.00.
+    # 0.5285 (0.529); flawed 0.257, clean 0.997.
     ("pick_and_place", "low"): ExpertParams(
         noise=0.1, pause_prob=0.03, flaw_prob=0.62, flaws=FLAW_KINDS["pick_and_place"],
         offset=(0.03, 0.05), drop_frac=(0.1, 0.7),
     ),
-    # Reach is not calibrated strictly (about 1.0 and 0.55).
+    # Reach is not calibrated strictly: 1.00 and 0.53 over 200 episodes.
     ("reach", "high"): ExpertParams(noise=0.02, flaws=FLAW_KINDS["reach"]),
     ("reach", "low"): ExpertParams(
         noise=0.1, pause_prob=0.03, flaw_prob=0.45, flaws=FLAW_KINDS["reach"], offset=(0.06, 0.1)
@@ -120,8 +122,7 @@ def task_of(env_id_or_task: str) -> str:
     if env_id_or_task in FLAW_KINDS:
         return env_id_or_task
     base = env_id_or_task.split("-v")[0]
-    if base.endswith("Dense"):
-        base = base[: -len("Dense")]
+    base = base.removesuffix("Dense")
     if base in ENV_TASK:
         return ENV_TASK[base]
     raise ValueError(
@@ -382,12 +383,12 @@ def make_expert(env_id_or_task: str, quality: str | ExpertParams = "high") -> Ex
 
 
 __all__ = [
-    "Expert",
-    "ExpertParams",
     "PRESETS",
     "TARGET_SUCCESS",
-    "PushExpert",
+    "Expert",
+    "ExpertParams",
     "PickAndPlaceExpert",
+    "PushExpert",
     "ReachExpert",
     "make_expert",
     "preset",
