@@ -6,6 +6,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.setup-stamp
 # torch first, pinned: an unpinned torch pulls a multi-GB CUDA build; this one is a local CPU wheel.
 TORCH := torch==2.13.0
+NPROC := $(shell nproc 2>/dev/null || echo 1)
 
 .PHONY: setup test train demos mlflow-ui mlflow-ui-stop bench bench-solve bench-caher bench-algos clean
 
@@ -28,7 +29,7 @@ train: setup
 
 # Standard demonstration sets (both tasks x both qualities x 2000, plus 20000) in ./data.
 demos: setup
-	$(BIN)/caher-demos standard data_dir=data
+	$(BIN)/caher-demos standard data_dir=data workers=$(NPROC)
 
 MLFLOW_PORT ?= 5000
 mlflow-ui: setup
