@@ -85,6 +85,7 @@ import torch.nn.functional as F
 from caher.envs import EnvSpec
 from caher.networks import Actor, mlp
 from caher.normalizer import Normalizer
+from caher.policy import policy_state
 
 from baselines.ddpgfd import parse_extra
 
@@ -181,14 +182,7 @@ class PPOAgent:
 
     def policy_state(self) -> dict:
         """The Gaussian's mean as a ``caher.policy`` deterministic policy."""
-        return {
-            "format": "caher-policy-v1",
-            "actor": {k: v.detach().cpu() for k, v in self.actor.state_dict().items()},
-            "o_norm": self.o_norm.state_dict(), "g_norm": self.g_norm.state_dict(),
-            "obs_clip": float(self.cfg.obs_clip),
-            "obs_dim": self.spec.obs_dim, "goal_dim": self.spec.goal_dim, "act_dim": self.spec.act_dim,
-            "hidden": self.cfg.hidden, "layers": self.cfg.layers, "env_id": self.spec.env_id,
-        }
+        return policy_state(self.actor, self.o_norm, self.g_norm, self.cfg, self.spec)
 
 
 class GAIL:

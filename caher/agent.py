@@ -16,6 +16,7 @@ from .config import AgentConfig, Learner
 from .envs import EnvSpec
 from .networks import Actor, Critics
 from .normalizer import Normalizer
+from .policy import policy_state
 
 
 def smoothed_target_action(pi_next: torch.Tensor, noise_std: float, noise_clip: float, gen=None) -> torch.Tensor:
@@ -182,11 +183,4 @@ class Agent:
 
     def policy_state(self) -> dict:
         """What ``caher.policy.load`` needs: actor weights, normaliser statistics, shapes."""
-        return {
-            "format": "caher-policy-v1",
-            "actor": {k: v.detach().cpu() for k, v in self.actor.state_dict().items()},
-            "o_norm": self.o_norm.state_dict(), "g_norm": self.g_norm.state_dict(),
-            "obs_clip": float(self.cfg.obs_clip),
-            "obs_dim": self.spec.obs_dim, "goal_dim": self.spec.goal_dim, "act_dim": self.spec.act_dim,
-            "hidden": self.cfg.hidden, "layers": self.cfg.layers, "env_id": self.spec.env_id,
-        }
+        return policy_state(self.actor, self.o_norm, self.g_norm, self.cfg, self.spec)

@@ -12,11 +12,26 @@ from .networks import Actor
 from .normalizer import Normalizer
 
 
+FORMAT = "caher-policy-v1"
+
+
+def policy_state(actor, o_norm: Normalizer, g_norm: Normalizer, agent_cfg, spec) -> dict:
+    """The ``policy.pt`` contents: tanh actor weights, normaliser statistics, shapes, env id."""
+    return {
+        "format": FORMAT,
+        "actor": {k: v.detach().cpu() for k, v in actor.state_dict().items()},
+        "o_norm": o_norm.state_dict(), "g_norm": g_norm.state_dict(),
+        "obs_clip": float(agent_cfg.obs_clip),
+        "obs_dim": spec.obs_dim, "goal_dim": spec.goal_dim, "act_dim": spec.act_dim,
+        "hidden": agent_cfg.hidden, "layers": agent_cfg.layers, "env_id": spec.env_id,
+    }
+
+
 class Policy:
     """Deterministic policy: ``act(obs_dict) -> action`` for one observation dict or a batch."""
 
     def __init__(self, state: dict, device: str = "cpu"):
-        if state.get("format") != "caher-policy-v1":
+        if state.get("format") != FORMAT:
             raise checkpoint.CheckpointError("not a caher policy file (missing format tag): pass a run's policy.pt")
         self.env_id = state["env_id"]
         self.obs_clip = state["obs_clip"]
