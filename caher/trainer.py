@@ -73,7 +73,7 @@ def load_demos(cfg: Config, spec: EnvSpec) -> tuple[dict | None, dict]:
     eps, meta = demo_lib.load(path, env_spec=spec)
     n = eps["action"].shape[0]
     if d.path and 0 < d.count < n:
-        eps = demo_lib.subset(eps, d.count, seed=0)
+        eps = demo_lib.subset(eps, d.count)
     ident = {
         "demos.file": str(path),
         "demos.sha256": demo_lib.dataset_hash(path),
