@@ -113,3 +113,40 @@ def test_bad_ratio_and_wrong_task_demos_fail_clearly(tmp_path, small_demos):
     assert p.returncode == 2 and "demos.ratio" in p.stderr and "Traceback" not in p.stderr
     p = cli(["algo=td3_caher", "task=pick_and_place", f"demos.path={small_demos}", *TINY], tmp_path, check=False)
     assert p.returncode == 2 and "FetchPush-v4" in p.stderr and "Traceback" not in p.stderr
+
+
+def test_td3_caher_resumes_with_curiosity_state(tmp_path, small_demos):
+    run_dir = tmp_path / "run"
+    cli(["algo=td3_caher", "task=push", f"demos.path={small_demos}", *TINY, f"hydra.run.dir={run_dir}"], tmp_path)
+    cli([f"resume={run_dir}", "train.epochs=2", f"hydra.run.dir={tmp_path}/h2"], tmp_path)
+    df = runs(tmp_path)
+    assert len(df) == 1 and df["metrics.env_steps"][0] == 2 * 4 * 50 and df["status"][0] == "FINISHED"
+
+
+def test_killed_run_continues_from_last_checkpoint(tmp_path):
+    import os
+    import signal
+    import time
+
+    run_dir = tmp_path / "run"
+    args = ["algo=td3_her", "task=reach", "train.epochs=30", "train.episodes_per_epoch=4", "train.updates_per_cycle=5",
+            "train.eval_episodes=2", "train.progress=false", f"hydra.run.dir={run_dir}",
+            f"mlflow.tracking_uri=sqlite:///{tmp_path}/mlruns.db"]
+    p = subprocess.Popen([sys.executable, "-m", "experiments.train", *args], cwd=Path(__file__).parents[1],
+                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 300
+    while not (run_dir / "checkpoint.pt").exists() and time.time() < deadline and p.poll() is None:
+        time.sleep(0.2)
+    time.sleep(1.0)
+    os.kill(p.pid, signal.SIGKILL)
+    p.wait()
+    from caher import checkpoint
+
+    done = checkpoint.load(run_dir / "checkpoint.pt")["progress"]["epoch"]
+    assert 1 <= done < 30
+    cli([f"resume={run_dir}", "train.epochs=" + str(done + 1), f"hydra.run.dir={tmp_path}/h2"], tmp_path)
+    df = runs(tmp_path)
+    assert len(df) == 1 and df["status"][0] == "FINISHED"
+    client = mlflow.tracking.MlflowClient()
+    steps = sorted({m.step for m in client.get_metric_history(df["run_id"][0], "env_steps")})
+    assert steps[-1] == done + 1 and df["metrics.env_steps"][0] == (done + 1) * 4 * 50
