@@ -111,9 +111,10 @@ class TrainConfig:
     ema_beta: float = 0.9  # eq. 20 of the paper
     checkpoint_every: int = 1  # epochs
     progress: bool = True
-    # Intra-op threads for updates. 1 is fastest here whenever anything else uses the second core
-    # (env stepping, a parallel run); 0 leaves torch's default (all cores).
-    torch_threads: int = 1
+    # Intra-op threads for updates: 0 = auto (measure 1 and 2 threads and use the faster, see
+    # caher.trainer.ThreadTuner; 2 is ~1.8x faster on an idle 2-core machine, far slower when
+    # another process uses the second core); N > 0 = fixed.
+    torch_threads: int = 0
 
 
 @dataclass

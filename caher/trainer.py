@@ -5,6 +5,7 @@ the same MLflow run."""
 from __future__ import annotations
 
 import logging
+import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -46,6 +47,38 @@ def train_seed(seed: int, episode: int) -> int:
 
 def eval_seed(seed: int, epoch: int, i: int, n: int) -> int:
     return 2_000_000_000 + seed * 100_003 + epoch * n + i
+
+
+class ThreadTuner:
+    """Chooses torch's intra-op thread count for each cycle of updates from measured speed.
+
+    On 2 cores, 2 threads make an update ~1.8x faster on an idle machine but several times slower
+    when another process holds the other core (OpenMP threads spin-wait), so the choice is
+    measured, not assumed: each option is tried once, then the fastest is used, re-probing the
+    other options every ``probe_every`` cycles. Results do not depend on the choice (the update's
+    matmuls are bitwise equal across thread counts; tests/test_train.py checks a whole run).
+    """
+
+    def __init__(self, max_threads: int, probe_every: int = 25):
+        self.options = list(range(1, max(1, max_threads) + 1))
+        self.cost: dict[int, float] = {}
+        self.probe_every = probe_every
+        self.cycle = 0
+
+    def choose(self) -> int:
+        self.cycle += 1
+        untried = [n for n in self.options if n not in self.cost]
+        if untried:
+            return untried[0]
+        best = min(self.options, key=self.cost.__getitem__)
+        others = [n for n in self.options if n != best]
+        if others and self.cycle % self.probe_every == 0:
+            return others[(self.cycle // self.probe_every) % len(others)]
+        return best
+
+    def record(self, n: int, seconds_per_update: float) -> None:
+        old = self.cost.get(n)
+        self.cost[n] = seconds_per_update if old is None else 0.5 * old + 0.5 * seconds_per_update
 
 
 @dataclass
@@ -91,8 +124,11 @@ class Trainer:
         self.cfg, self.run_dir = cfg, Path(run_dir)
         self.run_dir.mkdir(parents=True, exist_ok=True)
         t = cfg.train
+        self.tuner = None
         if t.torch_threads > 0:
             torch.set_num_threads(t.torch_threads)
+        else:
+            self.tuner = ThreadTuner(min(os.cpu_count() or 1, 2))
         self.device = resolve_device(cfg.device)
         env_id = cfg.task.env_id or TASKS.get(cfg.task.name)
         probe = make_env(env_id, cfg.task.max_episode_steps)
@@ -177,9 +213,15 @@ class Trainer:
                     p.env_steps += k * self.spec.horizon
                     done += k
                     train_success.append(ep["success"])
+                    threads = self.tuner.choose() if self.tuner else None
+                    if threads:
+                        torch.set_num_threads(threads)
                     b = time.perf_counter()
                     upd.append(self.algo.train(t.updates_per_cycle))
-                    tu += time.perf_counter() - b
+                    dt = time.perf_counter() - b
+                    if threads and t.updates_per_cycle > 0:
+                        self.tuner.record(threads, dt / t.updates_per_cycle)
+                    tu += dt
                     tc += b - a
                     bar.update(k)
                 b = time.perf_counter()
@@ -210,6 +252,8 @@ class Trainer:
                     vals = [u[key] for u in upd if key in u]
                     m[f"train/{key}"] = float(np.mean(vals))
                 m.update(extra)
+                if self.tuner and self.tuner.cost:
+                    m["time/torch_threads"] = min(self.tuner.cost, key=self.tuner.cost.__getitem__)
                 b = time.perf_counter()
                 np.savez_compressed(self.run_dir / "eval_last.npz", **{k: ev[k] for k in ("object_pos", "object_velp", "action", "achieved_goal", "desired_goal", "success")})
                 if epoch % t.checkpoint_every == 0 or epoch == t.epochs:
