@@ -145,37 +145,43 @@ def ours_epoch(episodes: int, updates_per_cycle: int) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="short smoke run")
-    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--threads", type=int, nargs="+", default=[1, 2], help="torch thread counts to compare")
     a = ap.parse_args()
-    torch.set_num_threads(a.threads)
     q = a.quick
-    print(f"# caher bench {time.strftime('%Y-%m-%d')}  {platform.machine()}  {torch.get_num_threads()} torch threads  "
-          f"torch {torch.__version__}  python {platform.python_version()}")
     import mujoco
 
-    print(f"# mujoco {mujoco.__version__}, cpu cores {__import__('os').cpu_count()}")
+    print(f"# caher bench {time.strftime('%Y-%m-%d')}  {platform.machine()}, {__import__('os').cpu_count()} cores  "
+          f"torch {torch.__version__}  mujoco {mujoco.__version__}  python {platform.python_version()}")
     sps = env_steps_per_s(500 if q else 5000)
     print(f"(a) env      FetchPush-v4 random actions: {sps:8.0f} steps/s")
     n = 100 if q else 1000
-    bare = bare_update_ms(n)
-    ours = ours_update_ms(n)
-    print(f"(b) ceiling  bare PyTorch TD3 update:      {1e3 / bare:8.1f} updates/s ({bare:.2f} ms)")
-    print(f"    ours     OffPolicy.train per update:   {1e3 / ours:8.1f} updates/s ({ours:.2f} ms, incl. sampling+HER)")
-    s = sb3(1000 if q else 5000, 100 if q else 1000)
-    if s:
-        print(f"(c) SB3      TD3+HerReplayBuffer train:    {s[0]:8.1f} updates/s;  learn at 0.4 updates/step: {s[1]:.0f} timesteps/s")
-    else:
-        print("(c) SB3      not installed (pip install -e .[bench])")
+    res = {}
+    for th in a.threads:
+        torch.set_num_threads(th)
+        bare, ours = bare_update_ms(n), ours_update_ms(n)
+        s = sb3(1000 if q else 5000, 100 if q else 1000)
+        res[th] = (bare, ours, s)
+        print(f"--- {th} torch thread(s)")
+        print(f"(b) ceiling  bare PyTorch TD3 update:      {1e3 / bare:8.1f} updates/s ({bare:.2f} ms)")
+        print(f"    ours     OffPolicy.train per update:   {1e3 / ours:8.1f} updates/s ({ours:.2f} ms, incl. sampling+HER)")
+        if s:
+            print(f"(c) SB3      TD3+HerReplayBuffer train:    {s[0]:8.1f} updates/s;  learn at 0.4 updates/step: {s[1]:.0f} timesteps/s")
+        else:
+            print("(c) SB3      not installed (pip install -e .[bench])")
+    torch.set_num_threads(1)
     eps = 10 if q else 100
     m = ours_epoch(eps, 40)
     split = {k.split("/")[1]: m[k] for k in m if k.startswith("time/")}
-    print(f"(d) epoch    {eps} episodes, {int(m['updates'])} updates: {m['epoch_wall_s']:.1f}s  "
+    print(f"(d) epoch    {eps} episodes, {int(m['updates'])} updates, train.torch_threads=0 (auto): {m['epoch_wall_s']:.1f}s  "
           + "  ".join(f"{k} {v:.1f}s" for k, v in split.items()))
-    ratios = [f"ours/ceiling {bare / ours:.2f}"]
-    if s:
-        sb3_epoch = eps * 50 / s[1]
-        ratios = [f"ours/SB3 updates/s {(1e3 / ours) / s[0]:.2f}", f"ours/SB3 epoch time {m['epoch_wall_s'] / sb3_epoch:.2f}"] + ratios
-    print("ratios: " + ", ".join(ratios))
+    best = {k: min(res, key=lambda th: res[th][i]) for i, k in enumerate(("bare", "ours"))}
+    bare_ms, ours_ms = res[best["bare"]][0], res[best["ours"]][1]
+    ratios = [f"ours/ceiling {bare_ms / ours_ms:.2f} (best thread count each)"]
+    if all(r[2] for r in res.values()):
+        sb3_ups = max(r[2][0] for r in res.values())
+        sb3_epoch = eps * 50 / max(r[2][1] for r in res.values())
+        ratios = [f"ours/SB3 updates/s {(1e3 / ours_ms) / sb3_ups:.2f}", f"ours/SB3 epoch time {m['epoch_wall_s'] / sb3_epoch:.2f}"] + ratios
+    print("ratios (best thread count for each side): " + ", ".join(ratios))
 
 
 if __name__ == "__main__":

@@ -253,7 +253,7 @@ class Trainer:
                     m[f"train/{key}"] = float(np.mean(vals))
                 m.update(extra)
                 if self.tuner and self.tuner.cost:
-                    m["time/torch_threads"] = min(self.tuner.cost, key=self.tuner.cost.__getitem__)
+                    m["torch_threads"] = min(self.tuner.cost, key=self.tuner.cost.__getitem__)
                 b = time.perf_counter()
                 np.savez_compressed(self.run_dir / "eval_last.npz", **{k: ev[k] for k in ("object_pos", "object_velp", "action", "achieved_goal", "desired_goal", "success")})
                 if epoch % t.checkpoint_every == 0 or epoch == t.epochs:
