@@ -151,7 +151,7 @@ class Trainer:
                            tags={"algo": cfg.algo, "task": cfg.task.name, "env_id": env_id, "run_dir": str(self.run_dir)})
         if not resume:
             self.tracker.log_params(OmegaConf.to_container(OmegaConf.structured(cfg), resolve=True, enum_to_str=True))
-            self.tracker.log_params({"env_id": env_id, "device_resolved": str(self.device), **{k: v for k, v in self.demo_ident.items()}})
+            self.tracker.log_params({"env_id": env_id, "device_resolved": str(self.device), **self.demo_ident})
         (self.run_dir / "config.yaml").write_text(OmegaConf.to_yaml(OmegaConf.structured(cfg)))
 
     # -- checkpoints ---------------------------------------------------------------------------
