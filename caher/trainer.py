@@ -36,6 +36,11 @@ def ema(values, beta: float = 0.9) -> np.ndarray:
     return np.asarray(out)
 
 
+def rate(flags: np.ndarray) -> float:
+    """Mean of 0/1 flags in float64: the float32 mean of nine 1s and one 0 is below 0.9."""
+    return float(np.mean(flags, dtype=np.float64))
+
+
 def action_jitter(actions: np.ndarray) -> float:
     """Mean squared difference of consecutive actions, over episodes, steps and action dims."""
     return float(np.mean(np.square(np.diff(actions, axis=1)))) if actions.shape[1] > 1 else 0.0
@@ -230,7 +235,7 @@ class Trainer:
                 b = time.perf_counter()
                 ev = self.evaluate(epoch)
                 t_eval = time.perf_counter() - b
-                success = float(np.mean(ev["success"]))
+                success = rate(ev["success"])
                 p.ema = success if p.ema is None else t.ema_beta * p.ema + (1 - t.ema_beta) * success
                 p.epoch = epoch
                 p.wall_time_s += time.perf_counter() - t0
@@ -239,7 +244,7 @@ class Trainer:
                     "eval/success_rate_ema": p.ema,
                     "eval/action_jitter": action_jitter(ev["action"]),
                     "eval/final_distance": float(np.mean(np.linalg.norm(ev["achieved_goal"][:, -1] - ev["desired_goal"][:, -1], axis=-1))),
-                    "train/success_rate": float(np.mean(np.concatenate(train_success))),
+                    "train/success_rate": rate(np.concatenate(train_success)),
                     "env_steps": p.env_steps,
                     "episodes": p.episodes,
                     "updates": getattr(getattr(self.algo, "agent", None), "updates", 0),

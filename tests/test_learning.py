@@ -53,3 +53,15 @@ def test_thread_count_does_not_change_results(tmp_path):
         tr.run()
         curves.append([(m["train/critic_loss"], m["train/actor_loss"], m["eval/final_distance"]) for m in tr.history])
     assert curves[0] == curves[1]
+
+
+def test_success_rate_is_exact_for_thresholds():
+    import numpy as np
+
+    from caher.trainer import action_jitter, ema, rate
+
+    flags = np.array([1] * 9 + [0], np.float32)
+    assert float(np.mean(flags)) < 0.9 <= rate(flags) == 0.9
+    np.testing.assert_allclose(ema([0.0, 1.0, 1.0], 0.9), [0.0, 0.1, 0.19])
+    a = np.array([[[0.0], [1.0], [1.0]]])
+    assert action_jitter(a) == 0.5
