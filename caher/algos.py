@@ -54,7 +54,8 @@ class OffPolicy:
     def make_replay(self, reward_fn):
         r, c = self.cfg.replay, self.cfg.caher
         return self.replay_cls(self.store, reward_fn, her=r.her, relabel_prob=r.relabel_prob, lambda_h=c.lambda_h,
-                               demo_store=self.demo_store, ratio=self.cfg.demos.ratio, prioritiser=self.prioritiser)
+                               demo_store=self.demo_store, ratio=self.cfg.demos.ratio, prioritiser=self.prioritiser,
+                               relabel_demos=self.cfg.demos.relabel)
 
     # -- interface used by the trainer ---------------------------------------------------------
     def act(self, obs, ag, goal, explore: bool, rng: np.random.Generator | None = None):

@@ -135,18 +135,21 @@ class Replay:
     """
 
     def __init__(self, store: EpisodeStore, reward_fn, *, her=True, relabel_prob=0.8, lambda_h=1.0,
-                 demo_store: EpisodeStore | None = None, ratio: str = "1:1", prioritiser=None):
+                 demo_store: EpisodeStore | None = None, ratio: str = "1:1", prioritiser=None,
+                 relabel_demos: bool = True):
         self.store, self.demo_store = store, demo_store
         self.reward_fn = reward_fn
         self.her, self.relabel_prob, self.lambda_h = her, relabel_prob, lambda_h
         self.ratio = ratio
         self.prioritiser = prioritiser
+        self.relabel_demos = relabel_demos
         if demo_store is not None:
             parse_ratio(ratio)
 
     def _sample(self, store, n, rng, which):
         probs = self.prioritiser.probs(which) if self.prioritiser is not None else None
-        return sample_transitions(store, n, rng, self.reward_fn, self.her, self.relabel_prob, self.lambda_h, probs)
+        her = self.her and (which != "demo" or self.relabel_demos)
+        return sample_transitions(store, n, rng, self.reward_fn, her, self.relabel_prob, self.lambda_h, probs)
 
     def sample(self, batch_size: int, rng: np.random.Generator, n_batches: int = 1) -> dict[str, np.ndarray]:
         """``n_batches`` consecutive batches of ``batch_size`` in one call (one vectorised draw);

@@ -97,6 +97,7 @@ class DemoConfig:
     count: int = 0
     quality: Quality = Quality.high
     ratio: str = "1:1"  # demo:agent transitions per batch
+    relabel: bool = True  # HER relabels demo transitions too (when replay.her is on)
     path: Optional[str] = None  # explicit dataset file; must exist
     data_dir: str = "${oc.env:CAHER_DATA,data}"  # cache for standard sets
 

@@ -94,6 +94,9 @@ def test_batch_mixing_counts_are_exact(rng):
         rep = Replay(store_of(0.0, 5), f, demo_store=store_of(1.0, 3), ratio=ratio)
         b = rep.sample(256, rng)
         assert (b["obs"][:, 0] == 1.0).sum() == n_demo == b["is_demo"].sum()
+        no_demo_her = Replay(store_of(0.0, 5), f, demo_store=store_of(1.0, 3), ratio=ratio, relabel_demos=False)
+        nb = no_demo_her.sample(256, rng)
+        assert not nb["relabelled"][nb["is_demo"]].any() and nb["relabelled"][~nb["is_demo"]].mean() > 0.5
         many = rep.sample(256, rng, n_batches=4)  # one draw for a cycle of updates
         for i in range(4):
             sl = slice(i * 256, (i + 1) * 256)
