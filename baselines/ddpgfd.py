@@ -66,8 +66,8 @@ import torch
 
 from caher.agent import Agent, smoothed_target_action, td_target
 from caher.algos import OffPolicy
-from caher.buffers import EpisodeStore, Replay
-from caher.her import future_indices, hindsight_rewards, relabel_goals
+from caher.buffers import EpisodeStore, Replay, gather_transitions
+from caher.her import hindsight_rewards
 
 def parse_extra(extra: dict | None, defaults: dict[str, Any], impl: str) -> dict[str, Any]:
     """``defaults`` updated by ``extra``; unknown keys or wrong types raise one clear ``ValueError``."""
@@ -217,9 +217,9 @@ class PrioritisedReplay(Replay):
 
     def __init__(self, store: EpisodeStore, reward_fn, *, her=False, relabel_prob=0.8, lambda_h=1.0,
                  demo_store: EpisodeStore | None = None, gamma=0.98, n_step=10, alpha=0.4, beta0=0.6,
-                 beta_steps=1, eps=1e-3, eps_demo=1.0):
+                 beta_steps=1, eps=1e-3, eps_demo=1.0, relabel_demos=True):
         super().__init__(store, reward_fn, her=her, relabel_prob=relabel_prob, lambda_h=lambda_h,
-                         demo_store=None, ratio="1:1", prioritiser=None)
+                         demo_store=None, ratio="1:1", prioritiser=None, relabel_demos=relabel_demos)
         self.demo_store = demo_store
         self.T = store.T
         self.n_demo = demo_store.size * self.T if demo_store is not None else 0
@@ -253,24 +253,11 @@ class PrioritisedReplay(Replay):
         return self.n_demo + self.store.size * self.T
 
     # -- sampling ------------------------------------------------------------------------------
-    def _gather(self, store: EpisodeStore, ep: np.ndarray, t: np.ndarray, rng) -> dict[str, np.ndarray]:
-        goal = store.g[ep, t]
-        if self.her:
-            mask, ft = future_indices(rng, t, store.T, self.relabel_prob)
-            goal = relabel_goals(goal, store.ag[ep, ft], mask)
-        else:
-            mask = np.zeros(len(ep), bool)
-        out = {
-            "obs": store.obs[ep, t],
-            "goal": goal,
-            "action": store.act[ep, t],
-            "reward": hindsight_rewards(self.reward_fn, store.ag[ep, t + 1], goal, mask, self.lambda_h),
-            "next_obs": store.obs[ep, t + 1],
-            "relabelled": mask,
-            "ep": ep,
-            "t": t,
-        }
-        out.update(n_step_fields(store, ep, t, goal, mask, self.reward_fn, self.n_step, self.gamma, self.lambda_h))
+    def _gather(self, which: str, ep: np.ndarray, t: np.ndarray, rng) -> dict[str, np.ndarray]:
+        store = self.demo_store if which == "demo" else self.store
+        out = gather_transitions(store, ep, t, rng, self.reward_fn, self.her_for(which), self.relabel_prob, self.lambda_h)
+        out.update(n_step_fields(store, ep, t, out["goal"], out["relabelled"], self.reward_fn, self.n_step, self.gamma,
+                                 self.lambda_h))
         return out
 
     def sample(self, batch_size: int, rng: np.random.Generator, n_batches: int = 1) -> dict[str, np.ndarray]:
@@ -289,10 +276,10 @@ class PrioritisedReplay(Replay):
         nd = int(demo.sum())
         parts = []
         if nd:
-            parts.append(self._gather(self.demo_store, idx[:nd] // self.T, idx[:nd] % self.T, rng))
+            parts.append(self._gather("demo", idx[:nd] // self.T, idx[:nd] % self.T, rng))
         if nd < batch_size:
             j = idx[nd:] - self.n_demo
-            parts.append(self._gather(self.store, j // self.T, j % self.T, rng))
+            parts.append(self._gather("agent", j // self.T, j % self.T, rng))
         out = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]} if len(parts) > 1 else parts[0]
         out["is_demo"] = np.arange(batch_size) < nd
         out["idx"] = idx
@@ -410,7 +397,7 @@ class DDPGfD(OffPolicy):
                                lambda_h=self.cfg.caher.lambda_h, demo_store=self.demo_store,
                                gamma=self.cfg.agent.gamma, n_step=o["n_step"], alpha=o["per_alpha"],
                                beta0=o["per_beta0"], beta_steps=o["per_beta_steps"] or total_updates(self.cfg),
-                               eps=o["per_eps"], eps_demo=o["per_eps_demo"])
+                               eps=o["per_eps"], eps_demo=o["per_eps_demo"], relabel_demos=self.cfg.demos.relabel)
 
     def observe(self, ep: dict[str, np.ndarray]) -> None:
         slots = self.store.add(ep)

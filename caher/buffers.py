@@ -78,23 +78,29 @@ def sample_transitions(
     lambda_h: float = 1.0,
     episode_probs: np.ndarray | None = None,
 ) -> dict[str, np.ndarray]:
-    """Draw ``n`` transitions: episode uniformly or by ``episode_probs``, step uniformly, then HER.
-
-    Returned arrays: ``obs``, ``goal``, ``action``, ``reward``, ``next_obs``, ``relabelled`` (bool),
-    ``ep`` and ``t`` (where each came from).
-    """
-    T = store.T
+    """Draw ``n`` transitions: episode uniformly or by ``episode_probs``, step uniformly, then HER
+    (see ``gather_transitions``)."""
     if episode_probs is None:
         ep = rng.integers(0, store.size, n)
     else:
         ep = rng.choice(store.size, size=n, p=episode_probs)
-    t = rng.integers(0, T, n)
+    t = rng.integers(0, store.T, n)
+    return gather_transitions(store, ep, t, rng, reward_fn, her, relabel_prob, lambda_h)
+
+
+def gather_transitions(store: EpisodeStore, ep: np.ndarray, t: np.ndarray, rng: np.random.Generator, reward_fn,
+                       her: bool = True, relabel_prob: float = 0.8, lambda_h: float = 1.0) -> dict[str, np.ndarray]:
+    """The transitions at (episode ``ep``, step ``t``), HER-relabelled with ``relabel_prob``.
+
+    Returned arrays: ``obs``, ``goal``, ``action``, ``reward``, ``next_obs``, ``relabelled`` (bool),
+    ``ep`` and ``t`` (where each came from).
+    """
     goal = store.g[ep, t]
     if her:
-        mask, ft = future_indices(rng, t, T, relabel_prob)
+        mask, ft = future_indices(rng, t, store.T, relabel_prob)
         goal = relabel_goals(goal, store.ag[ep, ft], mask)
     else:
-        mask = np.zeros(n, bool)
+        mask = np.zeros(len(ep), bool)
     reward = hindsight_rewards(reward_fn, store.ag[ep, t + 1], goal, mask, lambda_h)
     return {
         "obs": store.obs[ep, t],
@@ -148,8 +154,11 @@ class Replay:
 
     def _sample(self, store, n, rng, which):
         probs = self.prioritiser.probs(which) if self.prioritiser is not None else None
-        her = self.her and (which != "demo" or self.relabel_demos)
-        return sample_transitions(store, n, rng, self.reward_fn, her, self.relabel_prob, self.lambda_h, probs)
+        return sample_transitions(store, n, rng, self.reward_fn, self.her_for(which), self.relabel_prob, self.lambda_h, probs)
+
+    def her_for(self, which: str) -> bool:
+        """Whether transitions of store ``which`` ("agent" or "demo") are relabelled."""
+        return self.her and (which != "demo" or self.relabel_demos)
 
     def sample(self, batch_size: int, rng: np.random.Generator, n_batches: int = 1) -> dict[str, np.ndarray]:
         """``n_batches`` consecutive batches of ``batch_size`` in one call (one vectorised draw);
