@@ -73,8 +73,9 @@ class Agent:
         self.action_l2 = action_l2
         inp = spec.obs_dim + spec.goal_dim
         torch.manual_seed(seed)
-        self.actor = Actor(inp, spec.act_dim, cfg.hidden, cfg.layers).to(device)
-        self.critic = Critics(inp, spec.act_dim, cfg.hidden, cfg.layers, n=2 if self.td3 else 1).to(device)
+        bf16 = cfg.precision == "bf16"
+        self.actor = Actor(inp, spec.act_dim, cfg.hidden, cfg.layers, bf16=bf16).to(device)
+        self.critic = Critics(inp, spec.act_dim, cfg.hidden, cfg.layers, n=2 if self.td3 else 1, bf16=bf16).to(device)
         self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
         self.actor_opt = _adam(self.actor.parameters(), cfg.lr_actor)

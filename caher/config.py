@@ -26,6 +26,11 @@ class Learner(str, Enum):
     ppo = "ppo"  # on-policy learner used by GAIL
 
 
+class Precision(str, Enum):
+    fp32 = "fp32"
+    bf16 = "bf16"
+
+
 class Quality(str, Enum):
     high = "high"
     low = "low"
@@ -88,6 +93,9 @@ class AgentConfig:
     norm_eps: float = 0.01
     obs_clip: float = 200.0
     weight_decay: float = 0.0  # L2 regularisation of the critic (DDPGfD uses it)
+    # "fp32", or "bf16": mixed precision for the hidden layers (see caher.networks); several
+    # times faster matmuls on CPUs with AMX/AVX512-BF16 and on recent GPUs.
+    precision: Precision = Precision.fp32
 
 
 @dataclass
@@ -116,6 +124,10 @@ class TrainConfig:
     # caher.trainer.ThreadTuner; 2 is ~1.8x faster on an idle 2-core machine, far slower when
     # another process uses the second core); N > 0 = fixed.
     torch_threads: int = 0
+    # How the n_envs episodes of a cycle are stepped: "inline" (lock step in this process), "sync"
+    # (gymnasium SyncVectorEnv), "async" (gymnasium AsyncVectorEnv, one process per env) or
+    # "auto" (async when n_envs > 1 and there are several cores). Trajectories are identical.
+    vector_env: str = "auto"
 
 
 @dataclass

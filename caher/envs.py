@@ -5,7 +5,9 @@ Only the env's own vectorised ``compute_reward`` is used as reward (sparse 0/-1 
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
+from functools import partial
 
 import gymnasium as gym
 import numpy as np
@@ -141,6 +143,114 @@ class EpisodeBatch:
     def close(self) -> None:
         for e in self.envs:
             e.close()
+
+
+class ObjectStateInfo(gym.Wrapper):
+    """Adds ``object_pos``/``object_velp`` (see :func:`object_state`) to every info dict, so that
+    they cross a vector env's process boundary."""
+
+    def reset(self, **kwargs):
+        obs, info = self.env.reset(**kwargs)
+        return obs, self._add(info)
+
+    def step(self, action):
+        obs, r, term, trunc, info = self.env.step(action)
+        return obs, r, term, trunc, self._add(info)
+
+    def _add(self, info):
+        info = dict(info)
+        info["object_pos"], info["object_velp"] = object_state(self.env)
+        return info
+
+
+def _make_recording_env(env_id: str, max_episode_steps: int | None) -> gym.Env:
+    return ObjectStateInfo(make_env(env_id, max_episode_steps))
+
+
+VECTOR_MODES = ("auto", "inline", "sync", "async")
+
+
+class VectorEpisodeBatch:
+    """:class:`EpisodeBatch` on the Gymnasium vector API: ``async`` steps each env in its own
+    process (``AsyncVectorEnv``, shared memory), ``sync`` in this one (``SyncVectorEnv``).
+
+    Same ``rollout`` contract and, for the same seeds and actions, the same arrays as
+    ``EpisodeBatch`` (MuJoCo is deterministic); autoreset is off because every rollout resets.
+    """
+
+    def __init__(self, env_id: str, n: int, max_episode_steps: int | None = None, mode: str = "async"):
+        fns = [partial(_make_recording_env, env_id, max_episode_steps) for _ in range(n)]
+        from gymnasium.vector import AsyncVectorEnv, AutoresetMode, SyncVectorEnv
+
+        if mode == "async":
+            self.venv = AsyncVectorEnv(fns, autoreset_mode=AutoresetMode.DISABLED, context="fork")
+        elif mode == "sync":
+            self.venv = SyncVectorEnv(fns, autoreset_mode=AutoresetMode.DISABLED)
+        else:
+            raise ValueError(f"vector mode {mode!r} is unknown: use async or sync")
+        probe = make_env(env_id, max_episode_steps)
+        self.spec = EnvSpec.of(probe)
+        probe.close()
+        self.n, self.mode = n, mode
+
+    def rollout(self, act, seeds: list[int], record: bool = False) -> dict[str, np.ndarray]:
+        """As :meth:`EpisodeBatch.rollout`. With fewer seeds than envs, the spare envs run an
+        episode too (seeded after the last seed) and their results are dropped."""
+        k = len(seeds)
+        if not 0 < k <= self.n:
+            raise ValueError(f"{k} seeds for a batch of {self.n} envs")
+        all_seeds = [int(x) for x in seeds] + [int(seeds[-1]) + 1 + j for j in range(self.n - k)]
+        T, s = self.spec.horizon, self.spec
+        n = self.n
+        out = {
+            "observation": np.zeros((n, T + 1, s.obs_dim), np.float32),
+            "achieved_goal": np.zeros((n, T + 1, s.goal_dim), np.float32),
+            "desired_goal": np.zeros((n, T + 1, s.goal_dim), np.float32),
+            "action": np.zeros((n, T, s.act_dim), np.float32),
+            "success": np.zeros(n, np.float32),
+            "seed": np.asarray(all_seeds, np.int64),
+        }
+        if record:
+            out["object_pos"] = np.zeros((n, T + 1, 3), np.float32)
+            out["object_velp"] = np.zeros((n, T + 1, 3), np.float32)
+        o, info = self.venv.reset(seed=all_seeds)
+        self._store(out, 0, o, info, record)
+        for t in range(T):
+            a = np.asarray(act(out["observation"][:, t], out["achieved_goal"][:, t], out["desired_goal"][:, t]), np.float32)
+            out["action"][:, t] = a
+            o, _, _, _, info = self.venv.step(a)
+            self._store(out, t + 1, o, info, record)
+        out["success"][:] = np.asarray(info["is_success"], np.float32)
+        return {key: v[:k] for key, v in out.items()}
+
+    @staticmethod
+    def _store(out, t, o, info, record):
+        out["observation"][:, t] = o["observation"]
+        out["achieved_goal"][:, t] = o["achieved_goal"]
+        out["desired_goal"][:, t] = o["desired_goal"]
+        if record:
+            out["object_pos"][:, t] = info["object_pos"]
+            out["object_velp"][:, t] = info["object_velp"]
+
+    def close(self) -> None:
+        self.venv.close()
+
+
+def resolve_vector_mode(mode: str, n: int) -> str:
+    """``auto`` -> ``async`` when there are several envs and cores, else ``inline``."""
+    if mode not in VECTOR_MODES:
+        raise ValueError(f"train.vector_env={mode!r} is unknown: use one of {', '.join(VECTOR_MODES)}")
+    if mode == "auto":
+        return "async" if n > 1 and (os.cpu_count() or 1) > 1 else "inline"
+    return mode
+
+
+def episode_batch(env_id: str, n: int, max_episode_steps: int | None = None, mode: str = "inline"):
+    """``n`` envs for whole-episode rollouts: in-process lock step (``inline``) or a vector env."""
+    mode = resolve_vector_mode(mode, n)
+    if mode == "inline":
+        return EpisodeBatch(env_id, n, max_episode_steps)
+    return VectorEpisodeBatch(env_id, n, max_episode_steps, mode)
 
 
 def object_state(env: gym.Env) -> tuple[np.ndarray, np.ndarray]:

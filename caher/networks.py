@@ -2,11 +2,16 @@
 
 The critics of TD3 are one module: an ensemble of ``n`` MLPs evaluated with batched matmuls, so
 both critics cost one call.
+
+``bf16=True`` is mixed precision: hidden layers run under bfloat16 autocast (weights stay float32,
+so Adam and polyak work on float32 masters) and the output layer runs in float32 on the upcast
+activations, so Q-values and actions keep float32 resolution.
 """
 
 from __future__ import annotations
 
 import math
+from contextlib import nullcontext
 
 import torch
 from torch import nn
@@ -21,15 +26,24 @@ def mlp(inp: int, out: int, hidden: int, layers: int) -> nn.Sequential:
     return nn.Sequential(*mods)
 
 
+def _bf16(x: torch.Tensor):
+    return torch.autocast(x.device.type, dtype=torch.bfloat16)
+
+
 class Actor(nn.Module):
     """Deterministic policy ``tanh(MLP(obs||goal))`` with outputs in ``[-1, 1]``."""
 
-    def __init__(self, inp: int, act_dim: int, hidden: int = 256, layers: int = 3):
+    def __init__(self, inp: int, act_dim: int, hidden: int = 256, layers: int = 3, bf16: bool = False):
         super().__init__()
         self.net = mlp(inp, act_dim, hidden, layers)
+        self.bf16 = bf16
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return torch.tanh(self.net(x))
+        if not self.bf16:
+            return torch.tanh(self.net(x))
+        with _bf16(x):
+            h = self.net[:-1](x)
+        return torch.tanh(self.net[-1](h.float()))
 
 
 class EnsembleLinear(nn.Module):
@@ -50,22 +64,24 @@ class EnsembleLinear(nn.Module):
 class Critics(nn.Module):
     """``n`` Q-networks on (obs||goal, action); ``forward`` returns (n, B)."""
 
-    def __init__(self, inp: int, act_dim: int, hidden: int = 256, layers: int = 3, n: int = 2):
+    def __init__(self, inp: int, act_dim: int, hidden: int = 256, layers: int = 3, n: int = 2, bf16: bool = False):
         super().__init__()
-        self.n = n
+        self.n, self.bf16 = n, bf16
         dims = [inp + act_dim] + [hidden] * layers
         self.layers = nn.ModuleList(EnsembleLinear(n, a, b) for a, b in zip(dims[:-1], dims[1:]))
         self.out = EnsembleLinear(n, hidden, 1)
 
     def forward(self, x: torch.Tensor, a: torch.Tensor) -> torch.Tensor:
         h = torch.cat([x, a], -1).unsqueeze(0).expand(self.n, -1, -1)
-        for layer in self.layers:
-            h = torch.relu(layer(h))
-        return self.out(h).squeeze(-1)
+        with _bf16(h) if self.bf16 else nullcontext():
+            for layer in self.layers:
+                h = torch.relu(layer(h))
+        return self.out(h.float()).squeeze(-1)
 
     def q1(self, x: torch.Tensor, a: torch.Tensor) -> torch.Tensor:
         """The first critic alone (the actor's objective), without computing the others."""
         h = torch.cat([x, a], -1)
-        for layer in self.layers:
-            h = torch.relu(torch.addmm(layer.bias[0], h, layer.weight[0]))
-        return torch.addmm(self.out.bias[0], h, self.out.weight[0]).squeeze(-1)
+        with _bf16(h) if self.bf16 else nullcontext():
+            for layer in self.layers:
+                h = torch.relu(torch.addmm(layer.bias[0], h, layer.weight[0]))
+        return torch.addmm(self.out.bias[0], h.float(), self.out.weight[0]).squeeze(-1)

@@ -17,7 +17,7 @@ from omegaconf import OmegaConf
 from . import algos, checkpoint
 from .agent import resolve_device
 from .config import Config
-from .envs import TASKS, EnvSpec, EpisodeBatch, make_env, reward_fn
+from .envs import TASKS, EnvSpec, EpisodeBatch, episode_batch, make_env, resolve_vector_mode, reward_fn
 from .tracking import Tracker
 
 log = logging.getLogger("caher")
@@ -140,9 +140,12 @@ class Trainer:
         self.spec = EnvSpec.of(probe)
         self.reward_fn = reward_fn(probe)
         self.n_envs = max(1, min(t.n_envs, t.episodes_per_epoch))
-        self.train_envs = EpisodeBatch(env_id, self.n_envs, cfg.task.max_episode_steps)
-        n_eval = max(1, min(t.eval_episodes, 10))
-        self.eval_envs = EpisodeBatch(env_id, n_eval, cfg.task.max_episode_steps)
+        self.vector_mode = resolve_vector_mode(t.vector_env, self.n_envs)
+        self.train_envs = episode_batch(env_id, self.n_envs, cfg.task.max_episode_steps, self.vector_mode)
+        if self.vector_mode == "inline":
+            self.eval_envs = EpisodeBatch(env_id, max(1, min(t.eval_episodes, 10)), cfg.task.max_episode_steps)
+        else:  # the worker processes serve evaluation too
+            self.eval_envs = self.train_envs
         demos, self.demo_ident = load_demos(cfg, self.spec)
         self.algo = algos.build(cfg, self.spec, self.reward_fn, self.device, demos)
         self.rng = np.random.default_rng(cfg.seed)
@@ -281,7 +284,8 @@ class Trainer:
         finally:
             bar.close()
             self.train_envs.close()
-            self.eval_envs.close()
+            if self.eval_envs is not self.train_envs:
+                self.eval_envs.close()
             self.tracker.end(status)
         return last
 

@@ -21,7 +21,7 @@ from caher.config import Config, register
 log = logging.getLogger("caher")
 
 # Keys a resumed run may change; everything else comes from the run's saved config.
-RESUMABLE = ("train.epochs", "train.progress", "train.torch_threads", "device")
+RESUMABLE = ("train.epochs", "train.progress", "train.torch_threads", "train.vector_env", "device")
 
 
 def resolve(cfg: DictConfig) -> tuple[Config, Path, bool]:

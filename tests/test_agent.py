@@ -85,3 +85,26 @@ def test_normalizer_statistics_and_clip():
     m = Normalizer(3)
     m.load_state_dict(n.state_dict())
     np.testing.assert_array_equal(m.mean, n.mean)
+
+
+def test_bf16_networks_track_fp32_and_keep_fp32_weights_and_outputs():
+    from caher.networks import Actor
+
+    torch.manual_seed(0)
+    c32, a32 = Critics(8, 4, 64, 3, n=2), Actor(8, 4, 64, 3)
+    c16, a16 = Critics(8, 4, 64, 3, n=2, bf16=True), Actor(8, 4, 64, 3, bf16=True)
+    c16.load_state_dict(c32.state_dict())
+    a16.load_state_dict(a32.state_dict())
+    x, a = torch.randn(256, 8), torch.rand(256, 4) * 2 - 1
+    q32, q16 = c32(x, a), c16(x, a)
+    assert q16.dtype == torch.float32 and a16(x).dtype == torch.float32
+    assert not torch.equal(q16, q32)  # the hidden layers really ran in bfloat16
+    torch.testing.assert_close(q16, q32, atol=0.02, rtol=0.02)
+    torch.testing.assert_close(c16.q1(x, a), q16[0], atol=0.02, rtol=0.02)
+    torch.testing.assert_close(a16(x), a32(x), atol=0.02, rtol=0.02)
+    ag = Agent(AgentConfig(precision="bf16"), SPEC, torch.device("cpu"), action_l2=1.0)
+    b = {"obs": torch.randn(64, 5), "goal": torch.randn(64, 3), "action": torch.rand(64, 4) * 2 - 1,
+         "reward": -torch.ones(64), "next_obs": torch.randn(64, 5)}
+    losses = [float(ag.update(b)["critic_loss"]) for _ in range(60)]
+    assert losses[-1] < losses[0]  # it learns the constant -1 reward's values
+    assert all(p.dtype == torch.float32 for p in ag.critic.parameters())
