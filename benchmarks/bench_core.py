@@ -13,6 +13,7 @@ Ends with one line of ratios. Options: ``--quick`` for a short smoke run, ``--th
 from __future__ import annotations
 
 import argparse
+import contextlib
 import platform
 import sys
 import time
@@ -40,8 +41,9 @@ def env_steps_per_s(n: int) -> float:
     return n / (time.perf_counter() - t)
 
 
-def bare_update_ms(n: int) -> float:
-    """Plain PyTorch TD3 update: the same matmuls (3x256 actor, two 3x256 critics), nothing else."""
+def bare_update_ms(n: int, bf16: bool = False) -> float:
+    """Plain PyTorch TD3 update: the same matmuls (3x256 actor, two 3x256 critics), nothing else;
+    with ``bf16`` the whole step runs under bfloat16 autocast."""
     def net(i, o):
         return torch.nn.Sequential(torch.nn.Linear(i, H), torch.nn.ReLU(), torch.nn.Linear(H, H), torch.nn.ReLU(),
                                    torch.nn.Linear(H, H), torch.nn.ReLU(), torch.nn.Linear(H, o))
@@ -71,21 +73,25 @@ def bare_update_ms(n: int) -> float:
                 for m, t in ((actor, at), (q1, q1t), (q2, q2t)):
                     for p, pt in zip(m.parameters(), t.parameters()):
                         pt.mul_(0.95).add_(p, alpha=0.05)
+    ctx = (lambda: torch.autocast("cpu", dtype=torch.bfloat16)) if bf16 else contextlib.nullcontext
     for i in range(20):
-        step(i)
+        with ctx():
+            step(i)
     t = time.perf_counter()
     for i in range(n):
-        step(i)
+        with ctx():
+            step(i)
     return (time.perf_counter() - t) / n * 1e3
 
 
-def ours_update_ms(n: int) -> float:
+def ours_update_ms(n: int, precision: str = "fp32") -> float:
     """Full cost per update of ``OffPolicy.train``: sampling + HER + normalisation + update."""
     from caher.algos import OffPolicy
     from caher.config import Config
     from caher.envs import EnvSpec, EpisodeBatch, reward_fn
 
     cfg = Config(algo="td3_her")
+    cfg.agent.precision = precision
     env_batch = EpisodeBatch("FetchPush-v4", 10)
     spec = EnvSpec.of(env_batch.envs[0])
     algo = OffPolicy(cfg, spec, reward_fn(env_batch.envs[0]), torch.device("cpu"))
@@ -125,7 +131,7 @@ def sb3(steps: int, updates: int):
     return ups, tps
 
 
-def ours_epoch(episodes: int, updates_per_cycle: int) -> dict:
+def ours_epoch(episodes: int, updates_per_cycle: int, vector_env: str = "auto", precision: str = "fp32") -> dict:
     from caher.config import Config
     from caher.trainer import Trainer
     import tempfile
@@ -133,6 +139,7 @@ def ours_epoch(episodes: int, updates_per_cycle: int) -> dict:
     cfg = Config(algo="td3_her")
     cfg.train.epochs, cfg.train.episodes_per_epoch, cfg.train.updates_per_cycle = 1, episodes, updates_per_cycle
     cfg.train.progress, cfg.mlflow.enabled = False, True
+    cfg.train.vector_env, cfg.agent.precision = vector_env, precision
     d = tempfile.mkdtemp(prefix="caher-bench-")
     cfg.mlflow.tracking_uri = f"sqlite:///{d}/mlruns.db"
     tr = Trainer(cfg, d)
@@ -146,6 +153,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="short smoke run")
     ap.add_argument("--threads", type=int, nargs="+", default=[1, 2], help="torch thread counts to compare")
+    ap.add_argument("--precision", nargs="+", default=["fp32", "bf16"], help="agent.precision values to compare")
     a = ap.parse_args()
     q = a.quick
     import mujoco
@@ -155,33 +163,45 @@ def main() -> None:
     sps = env_steps_per_s(500 if q else 5000)
     print(f"(a) env      FetchPush-v4 random actions: {sps:8.0f} steps/s")
     n = 100 if q else 1000
-    res = {}
+    bare: dict = {}
+    ours: dict = {}
+    sb3_res = {}
     for th in a.threads:
         torch.set_num_threads(th)
-        bare, ours = bare_update_ms(n), ours_update_ms(n)
-        s = sb3(1000 if q else 5000, 100 if q else 1000)
-        res[th] = (bare, ours, s)
         print(f"--- {th} torch thread(s)")
-        print(f"(b) ceiling  bare PyTorch TD3 update:      {1e3 / bare:8.1f} updates/s ({bare:.2f} ms)")
-        print(f"    ours     OffPolicy.train per update:   {1e3 / ours:8.1f} updates/s ({ours:.2f} ms, incl. sampling+HER)")
+        for prec in a.precision:
+            bare[th, prec] = bare_update_ms(n, bf16=prec == "bf16")
+            ours[th, prec] = ours_update_ms(n, prec)
+            print(f"(b) ceiling  bare PyTorch TD3 update, {prec}: {1e3 / bare[th, prec]:8.1f} updates/s ({bare[th, prec]:.2f} ms)")
+            print(f"    ours     OffPolicy.train per update, {prec}: {1e3 / ours[th, prec]:8.1f} updates/s "
+                  f"({ours[th, prec]:.2f} ms, incl. sampling+HER)")
+        s = sb3(1000 if q else 5000, 100 if q else 1000)
+        sb3_res[th] = s
         if s:
-            print(f"(c) SB3      TD3+HerReplayBuffer train:    {s[0]:8.1f} updates/s;  learn at 0.4 updates/step: {s[1]:.0f} timesteps/s")
+            print(f"(c) SB3      TD3+HerReplayBuffer train, fp32: {s[0]:8.1f} updates/s;  learn at 0.4 updates/step: {s[1]:.0f} timesteps/s")
         else:
             print("(c) SB3      not installed (pip install -e .[bench])")
     torch.set_num_threads(1)
     eps = 10 if q else 100
-    m = ours_epoch(eps, 40)
-    split = {k.split("/")[1]: m[k] for k in m if k.startswith("time/")}
-    print(f"(d) epoch    {eps} episodes, {int(m['updates'])} updates, train.torch_threads=0 (auto): {m['epoch_wall_s']:.1f}s  "
-          + "  ".join(f"{k} {v:.1f}s" for k, v in split.items()))
-    best = {k: min(res, key=lambda th: res[th][i]) for i, k in enumerate(("bare", "ours"))}
-    bare_ms, ours_ms = res[best["bare"]][0], res[best["ours"]][1]
-    ratios = [f"ours/ceiling {bare_ms / ours_ms:.2f} (best thread count each)"]
-    if all(r[2] for r in res.values()):
-        sb3_ups = max(r[2][0] for r in res.values())
-        sb3_epoch = eps * 50 / max(r[2][1] for r in res.values())
-        ratios = [f"ours/SB3 updates/s {(1e3 / ours_ms) / sb3_ups:.2f}", f"ours/SB3 epoch time {m['epoch_wall_s'] / sb3_epoch:.2f}"] + ratios
-    print("ratios (best thread count for each side): " + ", ".join(ratios))
+    epochs = {}
+    for vec, prec in [("inline", "fp32"), ("async", "fp32")] + [("async", p) for p in a.precision if p != "fp32"]:
+        m = ours_epoch(eps, 40, vec, prec)
+        epochs[vec, prec] = m["epoch_wall_s"]
+        split = {k.split("/")[1]: m[k] for k in m if k.startswith("time/")}
+        print(f"(d) epoch    {eps} episodes, {int(m['updates'])} updates, {vec} envs, {prec}, auto threads: {m['epoch_wall_s']:.1f}s  "
+              + "  ".join(f"{k} {v:.1f}s" for k, v in split.items()))
+    have_sb3 = all(sb3_res.values())
+    for prec in a.precision:
+        ours_ms = min(v for (th, p), v in ours.items() if p == prec)
+        bare_ms = min(v for (th, p), v in bare.items() if p == prec)
+        ratios = [f"ours/ceiling {bare_ms / ours_ms:.2f}"]
+        if have_sb3:
+            sb3_ups = max(r[0] for r in sb3_res.values())
+            sb3_epoch = eps * 50 / max(r[1] for r in sb3_res.values())
+            ep = epochs.get(("async", prec))
+            ratios = [f"ours/SB3 updates/s {(1e3 / ours_ms) / sb3_ups:.2f}"] + (
+                [f"ours/SB3 epoch time {ep / sb3_epoch:.2f}"] if ep else []) + ratios
+        print(f"ratios, ours {prec} vs SB3 fp32 (best thread count for each side): " + ", ".join(ratios))
 
 
 if __name__ == "__main__":

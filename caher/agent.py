@@ -48,6 +48,16 @@ def actor_loss(q_pi: torch.Tensor, pi: torch.Tensor, action_l2: float) -> torch.
     return loss
 
 
+def bc_loss(pi: torch.Tensor, a_demo: torch.Tensor, q_demo: torch.Tensor | None = None,
+            q_pi: torch.Tensor | None = None) -> torch.Tensor:
+    """Behaviour cloning on demo rows, ``mean_i ||pi(s_i) - a_i||^2 * 1[Q(s_i, a_i) > Q(s_i, pi(s_i))]``
+    (Nair et al. 2018's Q-filter; no filter when ``q_demo`` is None). Not part of the paper's method."""
+    sq = (pi - a_demo).pow(2).sum(-1)
+    if q_demo is not None:
+        sq = sq * (q_demo > q_pi).to(sq.dtype)
+    return sq.mean()
+
+
 def resolve_device(name: str) -> torch.device:
     name = getattr(name, "value", name)
     if name == "auto":
@@ -67,10 +77,12 @@ def _adam(params, lr, weight_decay=0.0):
 class Agent:
     """Networks, normalisers and optimisers of one off-policy actor-critic learner."""
 
-    def __init__(self, cfg: AgentConfig, spec: EnvSpec, device: torch.device, action_l2: float = 0.0, seed: int = 0):
+    def __init__(self, cfg: AgentConfig, spec: EnvSpec, device: torch.device, action_l2: float = 0.0, seed: int = 0,
+                 bc_weight: float = 0.0, bc_qfilter: bool = True):
         self.cfg, self.spec, self.device = cfg, spec, device
         self.td3 = Learner(cfg.learner) == Learner.td3
         self.action_l2 = action_l2
+        self.bc_weight, self.bc_qfilter = bc_weight, bc_qfilter
         inp = spec.obs_dim + spec.goal_dim
         torch.manual_seed(seed)
         bf16 = cfg.precision == "bf16"
@@ -148,7 +160,14 @@ class Agent:
             pi = self.actor(x)
             # Frozen critic: backward then computes action gradients only, not critic weight grads.
             self.critic.requires_grad_(False)
-            loss_a = actor_loss(self.critic.q1(x, pi), pi, self.action_l2)
+            q_pi = self.critic.q1(x, pi)
+            loss_a = actor_loss(q_pi, pi, self.action_l2)
+            if self.bc_weight and "is_demo" in b and bool(b["is_demo"].any()):
+                d = b["is_demo"]
+                q_demo = self.critic.q1(x[d], b["action"][d]).detach() if self.bc_qfilter else None
+                loss_bc = bc_loss(pi[d], b["action"][d], q_demo, q_pi[d].detach())
+                loss_a = loss_a + self.bc_weight * loss_bc
+                info["bc_loss"] = loss_bc.detach()
             self.actor_opt.zero_grad(set_to_none=True)
             loss_a.backward()
             self.critic.requires_grad_(True)

@@ -29,7 +29,8 @@ class OffPolicy:
         if type(self) is OffPolicy and cfg.extra:
             raise ValueError(f"impl=core takes no extra.* settings (got {', '.join(cfg.extra)}): use an algo whose impl reads them (ddpgfd, gail) or drop them")
         self.rng = np.random.default_rng(cfg.seed + 12345)
-        self.agent = self.agent_cls(cfg.agent, spec, device, action_l2=cfg.actor.action_l2, seed=cfg.seed)
+        self.agent = self.agent_cls(cfg.agent, spec, device, action_l2=cfg.actor.action_l2, seed=cfg.seed,
+                                    bc_weight=cfg.actor.bc_weight, bc_qfilter=cfg.actor.bc_qfilter)
         self.store = EpisodeStore(spec, cfg.replay.capacity)
         self.demo_store = None
         if demos is not None:
@@ -61,6 +62,12 @@ class OffPolicy:
     def act(self, obs, ag, goal, explore: bool, rng: np.random.Generator | None = None):
         return self.agent.act(obs, goal, rng if explore else None)
 
+    def collection_policy(self):
+        """A numpy snapshot of the actor, normalisers and exploration rule for the collector."""
+        from .collect import NumpyPolicy
+
+        return NumpyPolicy.from_agent(self.agent)
+
     def observe(self, ep: dict[str, np.ndarray]) -> None:
         slots = self.store.add(ep)
         self.agent.update_normalizers(ep)
@@ -88,7 +95,7 @@ class OffPolicy:
                 tb = self.agent.prepare(to_torch(batch, self.device))
             info = self.agent.update(tb)
             self.replay.after_update(batch, info)
-            for k in ("critic_loss", "actor_loss", "q_mean"):
+            for k in ("critic_loss", "actor_loss", "q_mean", "bc_loss"):
                 if k in info:
                     sums[k] = sums.get(k, 0.0) + info[k]
                     counts[k] = counts.get(k, 0) + 1

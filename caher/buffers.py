@@ -195,6 +195,6 @@ def to_torch(batch: dict[str, np.ndarray], device: torch.device) -> dict[str, to
     keys = ("obs", "goal", "action", "reward", "next_obs")
     out = {k: torch.as_tensor(batch[k], device=device) for k in keys}
     for k in batch:
-        if k not in out and k.startswith(("n_", "weight")):
+        if k not in out and (k.startswith(("n_", "weight")) or k == "is_demo"):
             out[k] = torch.as_tensor(batch[k], device=device)
     return out

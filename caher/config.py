@@ -71,6 +71,10 @@ class CaherConfig:
 @dataclass
 class ActorConfig:
     action_l2: float = 0.0  # lambda of the action loss, lambda * mean(pi(s)^2)
+    # Beyond the paper: behaviour cloning on the batch's demo rows, weight * mean ||pi(s) - a||^2,
+    # kept only where Q(s, a) > Q(s, pi(s)) when bc_qfilter (Nair et al. 2018). 0 = off.
+    bc_weight: float = 0.0
+    bc_qfilter: bool = True
 
 
 @dataclass
@@ -124,9 +128,11 @@ class TrainConfig:
     # caher.trainer.ThreadTuner; 2 is ~1.8x faster on an idle 2-core machine, far slower when
     # another process uses the second core); N > 0 = fixed.
     torch_threads: int = 0
-    # How the n_envs episodes of a cycle are stepped: "inline" (lock step in this process), "sync"
-    # (gymnasium SyncVectorEnv), "async" (gymnasium AsyncVectorEnv, one process per env) or
-    # "auto" (async when n_envs > 1 and there are several cores). Trajectories are identical.
+    # How the n_envs episodes of a cycle are collected: "inline" (lock step in this process),
+    # "process" (whole episodes in one worker process per core, see caher.collect), "sync"/"async"
+    # (Gymnasium SyncVectorEnv/AsyncVectorEnv, stepped from here), or "auto" (process when
+    # n_envs > 1, there are several cores and the algo has a deterministic actor; else inline).
+    # Trajectories are identical in every mode.
     vector_env: str = "auto"
 
 

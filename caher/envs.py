@@ -167,7 +167,7 @@ def _make_recording_env(env_id: str, max_episode_steps: int | None) -> gym.Env:
     return ObjectStateInfo(make_env(env_id, max_episode_steps))
 
 
-VECTOR_MODES = ("auto", "inline", "sync", "async")
+VECTOR_MODES = ("auto", "inline", "process", "sync", "async")
 
 
 class VectorEpisodeBatch:
@@ -236,18 +236,23 @@ class VectorEpisodeBatch:
         self.venv.close()
 
 
-def resolve_vector_mode(mode: str, n: int) -> str:
-    """``auto`` -> ``async`` when there are several envs and cores, else ``inline``."""
+def resolve_vector_mode(mode: str, n: int, episode_policy: bool = True) -> str:
+    """``auto`` -> ``process`` (whole episodes in worker processes, see :mod:`caher.collect`) when
+    the algorithm can hand over its policy and there are several envs and cores, else ``inline``."""
     if mode not in VECTOR_MODES:
         raise ValueError(f"train.vector_env={mode!r} is unknown: use one of {', '.join(VECTOR_MODES)}")
+    if mode == "process" and not episode_policy:
+        raise ValueError("train.vector_env=process needs an algorithm with a deterministic actor (not gail): "
+                         "use train.vector_env=inline, sync or async")
     if mode == "auto":
-        return "async" if n > 1 and (os.cpu_count() or 1) > 1 else "inline"
+        return "process" if episode_policy and n > 1 and (os.cpu_count() or 1) > 1 else "inline"
     return mode
 
 
 def episode_batch(env_id: str, n: int, max_episode_steps: int | None = None, mode: str = "inline"):
-    """``n`` envs for whole-episode rollouts: in-process lock step (``inline``) or a vector env."""
-    mode = resolve_vector_mode(mode, n)
+    """``n`` envs stepped by a per-step policy: in-process lock step (``inline``) or a Gymnasium
+    vector env (``sync``/``async``). Whole-episode workers are :class:`caher.collect.ProcessEpisodeBatch`."""
+    mode = resolve_vector_mode(mode, n, episode_policy=False)
     if mode == "inline":
         return EpisodeBatch(env_id, n, max_episode_steps)
     return VectorEpisodeBatch(env_id, n, max_episode_steps, mode)

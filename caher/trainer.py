@@ -17,6 +17,7 @@ from omegaconf import OmegaConf
 from . import algos, checkpoint
 from .agent import resolve_device
 from .config import Config
+from .collect import ProcessEpisodeBatch, explore_seed, run_episodes
 from .envs import TASKS, EnvSpec, EpisodeBatch, episode_batch, make_env, resolve_vector_mode, reward_fn
 from .tracking import Tracker
 
@@ -140,14 +141,21 @@ class Trainer:
         self.spec = EnvSpec.of(probe)
         self.reward_fn = reward_fn(probe)
         self.n_envs = max(1, min(t.n_envs, t.episodes_per_epoch))
-        self.vector_mode = resolve_vector_mode(t.vector_env, self.n_envs)
-        self.train_envs = episode_batch(env_id, self.n_envs, cfg.task.max_episode_steps, self.vector_mode)
-        if self.vector_mode == "inline":
-            self.eval_envs = EpisodeBatch(env_id, max(1, min(t.eval_episodes, 10)), cfg.task.max_episode_steps)
-        else:  # the worker processes serve evaluation too
-            self.eval_envs = self.train_envs
         demos, self.demo_ident = load_demos(cfg, self.spec)
         self.algo = algos.build(cfg, self.spec, self.reward_fn, self.device, demos)
+        # Algorithms with a deterministic actor hand the collector a numpy snapshot of it, which
+        # worker processes can run for whole episodes; others (GAIL) are asked per step.
+        self.episode_policy = hasattr(self.algo, "collection_policy")
+        self.vector_mode = resolve_vector_mode(t.vector_env, self.n_envs, episode_policy=self.episode_policy)
+        n_eval = max(1, min(t.eval_episodes, 10))
+        if self.vector_mode == "process":
+            self.train_envs = ProcessEpisodeBatch(env_id, max(self.n_envs, n_eval), cfg.task.max_episode_steps)
+        else:
+            self.train_envs = episode_batch(env_id, self.n_envs, cfg.task.max_episode_steps, self.vector_mode)
+        if self.vector_mode == "inline":
+            self.eval_envs = EpisodeBatch(env_id, n_eval, cfg.task.max_episode_steps)
+        else:  # the worker processes serve evaluation too
+            self.eval_envs = self.train_envs
         self.rng = np.random.default_rng(cfg.seed)
         self.progress = Progress()
         self.history: list[dict] = []  # metrics of each epoch run by this process
@@ -187,12 +195,24 @@ class Trainer:
         self.tracker.log_artifact(self.run_dir / POLICY)
 
     # -- the loop ------------------------------------------------------------------------------
+    def collect(self, envs, seeds: list[int], first_episode: int | None = None, record: bool = False) -> dict:
+        """One episode per seed; exploring (training episodes numbered from ``first_episode``) or
+        deterministic (``first_episode=None``)."""
+        if not self.episode_policy:
+            explore = first_episode is not None
+            return envs.rollout(lambda o, ag, g: self.algo.act(o, ag, g, explore=explore, rng=self.rng), seeds, record=record)
+        pol = self.algo.collection_policy()
+        ex = None if first_episode is None else [explore_seed(self.cfg.seed, first_episode + i) for i in range(len(seeds))]
+        if isinstance(envs, ProcessEpisodeBatch):
+            return envs.rollout(pol, seeds, ex, record)
+        return run_episodes(envs, pol, seeds, ex, record)
+
     def evaluate(self, epoch: int) -> dict:
         n, b = self.cfg.train.eval_episodes, self.eval_envs
         parts = []
         for start in range(0, n, b.n):
             seeds = [eval_seed(self.cfg.seed, epoch, i, n) for i in range(start, min(n, start + b.n))]
-            parts.append(b.rollout(lambda o, ag, g: self.algo.act(o, ag, g, explore=False), seeds, record=True))
+            parts.append(self.collect(b, seeds, record=True))
         return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
 
     def run(self) -> dict:
@@ -215,7 +235,7 @@ class Trainer:
                     k = min(self.n_envs, t.episodes_per_epoch - done)
                     a = time.perf_counter()
                     seeds = [train_seed(cfg.seed, p.episodes + i) for i in range(k)]
-                    ep = self.train_envs.rollout(lambda o, ag, g: self.algo.act(o, ag, g, explore=True, rng=self.rng), seeds)
+                    ep = self.collect(self.train_envs, seeds, first_episode=p.episodes)
                     self.algo.observe(ep)
                     p.episodes += k
                     p.env_steps += k * self.spec.horizon

@@ -108,3 +108,29 @@ def test_bf16_networks_track_fp32_and_keep_fp32_weights_and_outputs():
     losses = [float(ag.update(b)["critic_loss"]) for _ in range(60)]
     assert losses[-1] < losses[0]  # it learns the constant -1 reward's values
     assert all(p.dtype == torch.float32 for p in ag.critic.parameters())
+
+
+def test_bc_loss_q_filter_keeps_only_demo_actions_the_critic_prefers():
+    from caher.agent import bc_loss
+
+    pi = torch.zeros(4, 2, requires_grad=True)
+    a = torch.ones(4, 2)
+    q_demo, q_pi = torch.tensor([1.0, -1.0, 2.0, 0.0]), torch.zeros(4)
+    loss = bc_loss(pi, a, q_demo, q_pi)  # rows 0 and 2 kept: ||0 - 1||^2 = 2 each, mean over 4
+    assert loss.item() == pytest.approx(1.0)
+    loss.backward()
+    keep = torch.tensor([1.0, 0.0, 1.0, 0.0])[:, None]
+    torch.testing.assert_close(pi.grad, 2 * (pi.detach() - a) * keep / 4)
+    assert bc_loss(torch.zeros(4, 2), a).item() == pytest.approx(2.0)  # no filter
+
+
+def test_agent_bc_term_uses_demo_rows_only():
+    ag = Agent(AgentConfig(policy_delay=1), SPEC, torch.device("cpu"), bc_weight=1.0, bc_qfilter=False)
+    b = {"obs": torch.randn(8, 5), "goal": torch.randn(8, 3), "action": torch.rand(8, 4) * 2 - 1,
+         "reward": -torch.ones(8), "next_obs": torch.randn(8, 5), "is_demo": torch.arange(8) < 3}
+    pi0 = ag.actor(ag.inputs(b["obs"], b["goal"])).detach()
+    info = ag.update(b)
+    expected = (pi0[:3] - b["action"][:3]).pow(2).sum(-1).mean()
+    assert info["bc_loss"].item() == pytest.approx(expected.item(), rel=1e-5)
+    assert "bc_loss" in info and info["bc_loss"].item() > 0
+    assert "bc_loss" not in ag.update({**b, "is_demo": torch.zeros(8, dtype=torch.bool)})

@@ -44,14 +44,14 @@ def test_vector_mode_resolution_and_bad_mode():
 
 
 def test_collection_backend_does_not_change_a_run(tmp_path):
-    """inline lock step and the async vector env (train + eval) give the same run."""
+    """inline lock step, episode worker processes and the async vector env (train + eval) give the same run."""
     from omegaconf import OmegaConf
 
     from caher.config import Config
     from caher.trainer import Trainer
 
     curves = []
-    for mode in ("inline", "async"):
+    for mode in ("inline", "process", "async"):
         cfg = OmegaConf.structured(Config(algo="td3_her"))
         cfg.train.epochs, cfg.train.episodes_per_epoch, cfg.train.eval_episodes = 2, 4, 3
         cfg.train.updates_per_cycle, cfg.train.torch_threads, cfg.train.vector_env = 5, 1, mode
@@ -60,4 +60,51 @@ def test_collection_backend_does_not_change_a_run(tmp_path):
         assert tr.vector_mode == mode
         tr.run()
         curves.append([(m["train/critic_loss"], m["eval/final_distance"], m["eval/action_jitter"]) for m in tr.history])
-    assert curves[0] == curves[1]
+    assert curves[0] == curves[1] == curves[2]
+
+
+def test_numpy_collection_policy_matches_the_torch_actor_and_explores_per_episode():
+    import torch
+
+    from caher.agent import Agent
+    from caher.collect import NumpyPolicy
+    from caher.config import AgentConfig
+    from caher.envs import EnvSpec
+
+    ag = Agent(AgentConfig(), EnvSpec("x", 25, 3, 4, 50), torch.device("cpu"))
+    r = np.random.default_rng(0)
+    ag.o_norm.update(r.normal(1.0, 2.0, (500, 25)))
+    ag.g_norm.update(r.normal(0.5, 0.1, (500, 3)))
+    obs, goal = r.normal(1.0, 2.0, (7, 25)).astype(np.float32), r.normal(0.5, 0.1, (7, 3)).astype(np.float32)
+    pol = NumpyPolicy.from_agent(ag)
+    np.testing.assert_allclose(pol(obs, goal), ag.act(obs, goal), atol=1e-5)
+    np.testing.assert_array_equal(pol(obs[:3], goal[:3]), pol(obs, goal)[:3])  # rows independent of batch size
+    gens = [np.random.default_rng([0, i, 7]) for i in range(7)]
+    a = pol(obs, goal, gens)
+    assert np.all(np.abs(a) <= 1) and not np.allclose(a, pol(obs, goal))
+    b = pol(obs[2:3], goal[2:3], [np.random.default_rng([0, 2, 7])])  # episode 2 alone draws the same noise
+    np.testing.assert_array_equal(a[2:3], b)
+
+
+def test_process_workers_return_inline_arrays_in_seed_order():
+    import torch
+
+    from caher.agent import Agent
+    from caher.collect import NumpyPolicy, ProcessEpisodeBatch, run_episodes
+    from caher.config import AgentConfig
+
+    batch = EpisodeBatch("FetchPush-v4", 3)
+    pol = NumpyPolicy.from_agent(Agent(AgentConfig(), batch.spec, torch.device("cpu")))
+    seeds, ex = [21, 22, 23], [[0, i, 7] for i in range(3)]
+    ref = run_episodes(batch, pol, seeds, ex, record=True)
+    workers = ProcessEpisodeBatch("FetchPush-v4", 4, workers=2)
+    procs = list(workers.procs)
+    try:
+        got = workers.rollout(pol, seeds, ex, record=True)
+        for k in ref:
+            np.testing.assert_array_equal(got[k], ref[k], err_msg=k)
+        one = workers.rollout(pol, seeds[1:2], ex[1:2])  # fewer seeds than workers
+        np.testing.assert_array_equal(one["observation"], ref["observation"][1:2])
+    finally:
+        workers.close()
+    assert len(procs) == 2 and not any(p.is_alive() for p in procs)

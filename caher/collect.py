@@ -1,0 +1,172 @@
+"""Episode collection with whole episodes run inside worker processes.
+
+Stepping envs in other processes one step at a time (Gymnasium's ``AsyncVectorEnv``) costs a
+round trip per step; here each worker gets the policy once per rollout, runs its envs' whole
+episodes itself and returns the arrays: one round trip per cycle. The policy travels as plain
+numpy weights (:class:`NumpyPolicy`); exploration noise comes from per-episode generators
+(:func:`explore_seed`), so a run's trajectories do not depend on how episodes are spread over
+processes (``train.vector_env=inline`` gives exactly the same arrays, tested).
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+from .envs import EpisodeBatch
+
+
+def explore_seed(seed: int, episode: int) -> list[int]:
+    """Seed of the exploration-noise generator of training episode ``episode``."""
+    return [int(seed), int(episode), 7]
+
+
+@dataclass
+class NumpyPolicy:
+    """The deterministic tanh actor with its input normalisation, plus the exploration rule.
+
+    Computed in float64 and rounded to float32, so the same weights give the same actions in any
+    process whatever BLAS kernel a batch size selects.
+    """
+
+    weights: list[tuple[np.ndarray, np.ndarray]]  # (in, out) matrices and biases, hidden layers then output
+    o_mean: np.ndarray
+    o_std: np.ndarray
+    g_mean: np.ndarray
+    g_std: np.ndarray
+    norm_clip: float
+    obs_clip: float
+    expl_noise: float = 0.0
+    random_eps: float = 0.0
+
+    @staticmethod
+    def from_agent(agent) -> NumpyPolicy:
+        """Snapshot of an :class:`caher.agent.Agent`'s actor and normalisers (CPU copies)."""
+        lin = [m for m in agent.actor.net if hasattr(m, "weight")]
+        w = [(m.weight.detach().cpu().double().numpy().T.copy(), m.bias.detach().cpu().double().numpy().copy()) for m in lin]
+        c = agent.cfg
+        return NumpyPolicy(w, agent.o_norm.mean.astype(np.float64), agent.o_norm.std.astype(np.float64),
+                           agent.g_norm.mean.astype(np.float64), agent.g_norm.std.astype(np.float64),
+                           float(c.norm_clip), float(c.obs_clip), float(c.expl_noise), float(c.random_eps))
+
+    def deterministic(self, obs: np.ndarray, goal: np.ndarray) -> np.ndarray:
+        c = self.obs_clip
+        o = np.clip((np.clip(obs, -c, c) - self.o_mean) / self.o_std, -self.norm_clip, self.norm_clip)
+        g = np.clip((np.clip(goal, -c, c) - self.g_mean) / self.g_std, -self.norm_clip, self.norm_clip)
+        h = np.concatenate([o, g], -1)
+        for W, b in self.weights[:-1]:
+            h = np.maximum(h @ W + b, 0.0)
+        W, b = self.weights[-1]
+        return np.tanh(h @ W + b).astype(np.float32)
+
+    def __call__(self, obs: np.ndarray, goal: np.ndarray, rngs: list[np.random.Generator] | None = None) -> np.ndarray:
+        """Actions for a batch; with ``rngs`` (one per row) add Gaussian noise and random actions."""
+        a = self.deterministic(obs, goal)
+        if rngs is None:
+            return a
+        out = np.empty_like(a)
+        for i, r in enumerate(rngs):
+            noisy = np.clip(a[i] + self.expl_noise * r.standard_normal(a.shape[1]), -1.0, 1.0)
+            rand = r.uniform(-1.0, 1.0, a.shape[1])
+            out[i] = rand if r.random() < self.random_eps else noisy
+        return out
+
+
+def run_episodes(batch: EpisodeBatch, policy: NumpyPolicy, seeds, explore_seeds=None, record: bool = False) -> dict:
+    """One episode per seed on ``batch`` (lock step); exploring when ``explore_seeds`` are given."""
+    rngs = None if explore_seeds is None else [np.random.default_rng(s) for s in explore_seeds]
+    return batch.rollout(lambda o, ag, g: policy(o, g, rngs), list(seeds), record=record)
+
+
+def _worker(conn, env_id: str, n: int, max_episode_steps: int | None) -> None:
+    batch = EpisodeBatch(env_id, n, max_episode_steps)
+    conn.send(("ready", None))
+    while True:
+        msg = conn.recv()
+        if msg is None:
+            break
+        try:
+            conn.send(("ok", run_episodes(batch, *msg)))
+        except Exception as e:  # reported to the parent, which raises it
+            conn.send(("error", f"{type(e).__name__}: {e}"))
+    batch.close()
+
+
+# Worker processes do tiny matmuls and physics: one BLAS/OpenMP thread each (for spawn).
+_SINGLE_THREAD = {k: "1" for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
+
+
+class ProcessEpisodeBatch:
+    """``workers`` processes, each with its own envs, running whole episodes of a :class:`NumpyPolicy`.
+
+    ``rollout`` splits the seeds into contiguous chunks, one per worker, and returns the arrays in
+    seed order, exactly as :func:`run_episodes` on one :class:`EpisodeBatch` would.
+    """
+
+    def __init__(self, env_id: str, n: int, max_episode_steps: int | None = None, workers: int | None = None):
+        self.workers = max(1, min(n, workers or os.cpu_count() or 1))
+        self.n = n
+        per = -(-n // self.workers)
+        # fork: instant start and no re-import of the caller's main module (spawn would need an
+        # `if __name__ == "__main__"` guard in every script). Workers never call torch, so the
+        # parent's OpenMP pool is not touched after the fork.
+        ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
+        self.conns, self.procs = [], []
+        saved = {k: os.environ.get(k) for k in _SINGLE_THREAD}
+        os.environ.update(_SINGLE_THREAD)
+        try:
+            for _ in range(self.workers):
+                parent, child = ctx.Pipe()
+                p = ctx.Process(target=_worker, args=(child, env_id, per, max_episode_steps), daemon=True)
+                p.start()
+                child.close()
+                self.conns.append(parent)
+                self.procs.append(p)
+        finally:
+            for k, v in saved.items():
+                if v is None:
+                    os.environ.pop(k, None)
+                else:
+                    os.environ[k] = v
+        for c in self.conns:
+            self._recv(c)
+        from .envs import EnvSpec, make_env
+
+        probe = make_env(env_id, max_episode_steps)
+        self.spec = EnvSpec.of(probe)
+        probe.close()
+
+    def _recv(self, conn):
+        try:
+            status, payload = conn.recv()
+        except EOFError:
+            raise RuntimeError("an episode worker process died: rerun with train.vector_env=inline to see its error") from None
+        if status == "error":
+            raise RuntimeError(f"episode worker failed: {payload}")
+        return payload
+
+    def rollout(self, policy: NumpyPolicy, seeds, explore_seeds=None, record: bool = False) -> dict:
+        k = len(seeds)
+        if not 0 < k <= self.n:
+            raise ValueError(f"{k} seeds for a batch of {self.n} envs")
+        chunks = [c for c in np.array_split(np.arange(k), min(self.workers, k)) if len(c)]
+        for conn, idx in zip(self.conns, chunks):
+            ex = None if explore_seeds is None else [explore_seeds[i] for i in idx]
+            conn.send((policy, [int(seeds[i]) for i in idx], ex, record))
+        parts = [self._recv(conn) for conn, _ in zip(self.conns, chunks)]
+        return {key: np.concatenate([p[key] for p in parts]) for key in parts[0]}
+
+    def close(self) -> None:
+        for c in self.conns:
+            try:
+                c.send(None)
+            except (BrokenPipeError, OSError):
+                pass
+        for p in self.procs:
+            p.join(timeout=5)
+            if p.is_alive():
+                p.terminate()
+        self.conns, self.procs = [], []
