@@ -154,6 +154,7 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="short smoke run")
     ap.add_argument("--threads", type=int, nargs="+", default=[1, 2], help="torch thread counts to compare")
     ap.add_argument("--precision", nargs="+", default=["fp32", "bf16"], help="agent.precision values to compare")
+    ap.add_argument("--epochs-only", action="store_true", help="only (d), the end-to-end epochs")
     a = ap.parse_args()
     q = a.quick
     import mujoco
@@ -166,7 +167,7 @@ def main() -> None:
     bare: dict = {}
     ours: dict = {}
     sb3_res = {}
-    for th in a.threads:
+    for th in [] if a.epochs_only else a.threads:
         torch.set_num_threads(th)
         print(f"--- {th} torch thread(s)")
         for prec in a.precision:
@@ -184,13 +185,15 @@ def main() -> None:
     torch.set_num_threads(1)
     eps = 10 if q else 100
     epochs = {}
-    for vec, prec in [("inline", "fp32"), ("async", "fp32")] + [("async", p) for p in a.precision if p != "fp32"]:
+    for vec, prec in [("inline", "fp32"), ("async", "fp32"), ("process", "fp32")] + [("process", p) for p in a.precision if p != "fp32"]:
         m = ours_epoch(eps, 40, vec, prec)
         epochs[vec, prec] = m["epoch_wall_s"]
         split = {k.split("/")[1]: m[k] for k in m if k.startswith("time/")}
         print(f"(d) epoch    {eps} episodes, {int(m['updates'])} updates, {vec} envs, {prec}, auto threads: {m['epoch_wall_s']:.1f}s  "
               + "  ".join(f"{k} {v:.1f}s" for k, v in split.items()))
-    have_sb3 = all(sb3_res.values())
+    have_sb3 = bool(sb3_res) and all(sb3_res.values())
+    if a.epochs_only:
+        return
     for prec in a.precision:
         ours_ms = min(v for (th, p), v in ours.items() if p == prec)
         bare_ms = min(v for (th, p), v in bare.items() if p == prec)
@@ -198,7 +201,7 @@ def main() -> None:
         if have_sb3:
             sb3_ups = max(r[0] for r in sb3_res.values())
             sb3_epoch = eps * 50 / max(r[1] for r in sb3_res.values())
-            ep = epochs.get(("async", prec))
+            ep = epochs.get(("process", prec))
             ratios = [f"ours/SB3 updates/s {(1e3 / ours_ms) / sb3_ups:.2f}"] + (
                 [f"ours/SB3 epoch time {ep / sb3_epoch:.2f}"] if ep else []) + ratios
         print(f"ratios, ours {prec} vs SB3 fp32 (best thread count for each side): " + ", ".join(ratios))

@@ -81,11 +81,18 @@ def run_episodes(batch: EpisodeBatch, policy: NumpyPolicy, seeds, explore_seeds=
     return batch.rollout(lambda o, ag, g: policy(o, g, rngs), list(seeds), record=record)
 
 
-def _worker(conn, env_id: str, n: int, max_episode_steps: int | None) -> None:
+def _worker(conn, env_id: str, n: int, max_episode_steps: int | None, inherited=()) -> None:
+    # Close the parent's ends of every pipe this fork inherited, so that when the parent dies
+    # (even by SIGKILL) recv() below sees EOF and the worker exits instead of lingering.
+    for c in inherited:
+        c.close()
     batch = EpisodeBatch(env_id, n, max_episode_steps)
     conn.send(("ready", None))
     while True:
-        msg = conn.recv()
+        try:
+            msg = conn.recv()
+        except EOFError:  # the parent is gone
+            break
         if msg is None:
             break
         try:
@@ -120,7 +127,8 @@ class ProcessEpisodeBatch:
         try:
             for _ in range(self.workers):
                 parent, child = ctx.Pipe()
-                p = ctx.Process(target=_worker, args=(child, env_id, per, max_episode_steps), daemon=True)
+                inherited = [*self.conns, parent] if ctx.get_start_method() == "fork" else []
+                p = ctx.Process(target=_worker, args=(child, env_id, per, max_episode_steps, inherited), daemon=True)
                 p.start()
                 child.close()
                 self.conns.append(parent)

@@ -130,7 +130,7 @@ def test_killed_run_continues_from_last_checkpoint(tmp_path):
 
     run_dir = tmp_path / "run"
     args = ["algo=td3_her", "task=reach", "train.epochs=30", "train.episodes_per_epoch=4", "train.updates_per_cycle=5",
-            "train.eval_episodes=2", "train.progress=false", f"hydra.run.dir={run_dir}",
+            "train.eval_episodes=2", "train.progress=false", "train.vector_env=process", f"hydra.run.dir={run_dir}",
             f"mlflow.tracking_uri=sqlite:///{tmp_path}/mlruns.db"]
     p = subprocess.Popen([sys.executable, "-m", "experiments.train", *args], cwd=Path(__file__).parents[1],
                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -138,8 +138,18 @@ def test_killed_run_continues_from_last_checkpoint(tmp_path):
     while not (run_dir / "checkpoint.pt").exists() and time.time() < deadline and p.poll() is None:
         time.sleep(0.2)
     time.sleep(1.0)
+
+    def workers():  # the run's episode worker processes (forked, so they share its command line)
+        out = subprocess.run(["pgrep", "-f", str(run_dir)], capture_output=True, text=True).stdout.split()
+        return {int(x) for x in out} - {p.pid}
+
+    assert len(workers()) >= 1  # one episode worker process per core
     os.kill(p.pid, signal.SIGKILL)
     p.wait()
+    deadline = time.time() + 10
+    while workers() and time.time() < deadline:  # they see their pipe close and exit
+        time.sleep(0.1)
+    assert not workers()
     from caher import checkpoint
 
     done = checkpoint.load(run_dir / "checkpoint.pt")["progress"]["epoch"]
