@@ -8,7 +8,7 @@ STAMP := $(VENV)/.setup-stamp
 TORCH := torch==2.13.0
 NPROC := $(shell nproc 2>/dev/null || echo 1)
 
-.PHONY: setup test train demos mlflow-ui mlflow-ui-stop bench bench-solve bench-caher bench-algos clean
+.PHONY: bench-ablation setup test train demos mlflow-ui mlflow-ui-stop bench bench-solve bench-caher bench-algos clean
 
 setup: $(STAMP)
 
@@ -45,15 +45,19 @@ bench: setup
 	$(BIN)/python -m pip install -q -e ".[bench]" 2>&1 | grep -v "^WARNING: Location" || true
 	$(BIN)/python benchmarks/bench_core.py
 
-# Time to solve: td3_caher until eval success >= 0.9 (Push) and >= 0.8 (PickAndPlace), 2000 high demos.
+# Time to solve: td3_caher until eval success >= 0.9 (Push; PickAndPlace also reports its first >= 0.8), 2000 high demos.
 bench-solve: setup
 	$(BIN)/python benchmarks/train_curve.py algo=td3_caher task=push train.epochs=20 --stop-at 0.9
-	$(BIN)/python benchmarks/train_curve.py algo=td3_caher task=pick_and_place train.epochs=30 --stop-at 0.8
+	$(BIN)/python benchmarks/train_curve.py algo=td3_caher task=pick_and_place train.epochs=30 --stop-at 0.9
 
 # The method's learning curves (issue 4): 100 eval episodes per epoch, one seed.
 bench-caher: setup
 	$(BIN)/python benchmarks/train_curve.py algo=td3_caher task=push train.epochs=10 train.eval_episodes=100
 	$(BIN)/python benchmarks/train_curve.py algo=td3_caher task=pick_and_place train.epochs=20 train.eval_episodes=100
+
+# CAHER's parts switched off one at a time, 3 seeds x 3 epochs on FetchPush-v4 (mean +- sd).
+bench-ablation: setup
+	$(BIN)/python benchmarks/ablation.py --seeds 0 1 2 --epochs 3 -- task=push train.eval_episodes=50
 
 # Every algorithm for a few epochs on FetchPush-v4, one summary line each.
 bench-algos: setup

@@ -6,8 +6,9 @@
     sampling with HER, normalisation, twin-critic update) per update;
 (c) Stable-Baselines3 TD3 + HerReplayBuffer on the same env, nets, batch and update-to-data ratio
     (needs ``pip install -e .[bench]``; skipped otherwise);
-(d) our end-to-end epoch (100 episodes, 2000 updates) wall time and its split.
-Ends with one line of ratios. Options: ``--quick`` for a short smoke run, ``--threads N``.
+(d) our end-to-end epoch (100 episodes, 2000 updates) wall time and its split, per collection
+    mode and precision.
+Each fast path of (b) is also switched off alone. Ends with one line of ratios per precision. Options: ``--quick`` for a short smoke run, ``--threads N``.
 """
 
 from __future__ import annotations
@@ -84,7 +85,61 @@ def bare_update_ms(n: int, bf16: bool = False) -> float:
     return (time.perf_counter() - t) / n * 1e3
 
 
-def ours_update_ms(n: int, precision: str = "fp32") -> float:
+class _SeparateCritics(torch.nn.Module):
+    """Twin critics as two plain MLPs called one after the other (what batching replaces)."""
+
+    def __init__(self, inp: int, n: int = 2):
+        super().__init__()
+        self.n = n
+        self.nets = torch.nn.ModuleList(torch.nn.Sequential(
+            torch.nn.Linear(inp, H), torch.nn.ReLU(), torch.nn.Linear(H, H), torch.nn.ReLU(),
+            torch.nn.Linear(H, H), torch.nn.ReLU(), torch.nn.Linear(H, 1)) for _ in range(n))
+
+    def forward(self, x, a):
+        xa = torch.cat([x, a], -1)
+        return torch.stack([net(xa).squeeze(-1) for net in self.nets])
+
+    def q1(self, x, a):
+        return self.nets[0](torch.cat([x, a], -1)).squeeze(-1)
+
+
+FAST_PATHS = {
+    "batched_critics": "both critics in one baddbmm module (off: two MLPs called in turn)",
+    "chunked": "a cycle's 40 batches drawn, moved and normalised in one call (off: one draw per update)",
+    "fused_adam": "fused Adam (off: the plain per-tensor loop)",
+    "foreach_polyak": "polyak as one foreach lerp (off: a Python loop over tensors)",
+    "frozen_critic": "actor step skips critic weight gradients (off: computes them)",
+}
+
+
+def _disable(algo, what: str) -> None:
+    """Switch one fast path of a built ``OffPolicy`` off (benchmark only)."""
+    ag = algo.agent
+    if what == "batched_critics":
+        import copy
+
+        ag.critic = _SeparateCritics(OBS + G + A)
+        ag.critic_target = copy.deepcopy(ag.critic).requires_grad_(False)
+        ag.critic_opt = torch.optim.Adam(ag.critic.parameters(), lr=ag.cfg.lr_critic, fused=True)
+    elif what == "chunked":
+        algo.chunked = False
+    elif what == "fused_adam":
+        ag.actor_opt = torch.optim.Adam(ag.actor.parameters(), lr=ag.cfg.lr_actor, foreach=False)
+        ag.critic_opt = torch.optim.Adam(ag.critic.parameters(), lr=ag.cfg.lr_critic, foreach=False)
+    elif what == "foreach_polyak":
+        def soft_update():
+            with torch.no_grad():
+                for online, target in ((ag.actor, ag.actor_target), (ag.critic, ag.critic_target)):
+                    for p, pt in zip(online.parameters(), target.parameters()):
+                        pt.mul_(1 - ag.cfg.tau).add_(p, alpha=ag.cfg.tau)
+        ag.soft_update = soft_update
+    elif what == "frozen_critic":
+        ag.critic.requires_grad_ = lambda flag=True: ag.critic
+    else:
+        raise ValueError(what)
+
+
+def ours_update_ms(n: int, precision: str = "fp32", disable: str | None = None) -> float:
     """Full cost per update of ``OffPolicy.train``: sampling + HER + normalisation + update."""
     from caher.algos import OffPolicy
     from caher.config import Config
@@ -95,6 +150,8 @@ def ours_update_ms(n: int, precision: str = "fp32") -> float:
     env_batch = EpisodeBatch("FetchPush-v4", 10)
     spec = EnvSpec.of(env_batch.envs[0])
     algo = OffPolicy(cfg, spec, reward_fn(env_batch.envs[0]), torch.device("cpu"))
+    if disable:
+        _disable(algo, disable)
     rng = np.random.default_rng(0)
     for k in range(4):
         algo.observe(env_batch.rollout(lambda o, ag, g: rng.uniform(-1, 1, (len(o), 4)), list(range(k * 10, k * 10 + 10))))
@@ -176,6 +233,9 @@ def main() -> None:
             print(f"(b) ceiling  bare PyTorch TD3 update, {prec}: {1e3 / bare[th, prec]:8.1f} updates/s ({bare[th, prec]:.2f} ms)")
             print(f"    ours     OffPolicy.train per update, {prec}: {1e3 / ours[th, prec]:8.1f} updates/s "
                   f"({ours[th, prec]:.2f} ms, incl. sampling+HER)")
+        for fp in FAST_PATHS:
+            ms = ours_update_ms(n, "fp32", disable=fp)
+            print(f"    without {fp:<15} {1e3 / ms:8.1f} updates/s ({ms:.2f} ms; {FAST_PATHS[fp]})")
         s = sb3(1000 if q else 5000, 100 if q else 1000)
         sb3_res[th] = s
         if s:

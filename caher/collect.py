@@ -75,10 +75,25 @@ class NumpyPolicy:
         return out
 
 
+_CONTROLLER = None
+
+
+def _one_blas_thread():
+    """Context limiting numpy's BLAS to one thread: the policy's matmuls are tiny, and idle
+    OpenBLAS threads spin-wait on the cores the physics and the updates need."""
+    global _CONTROLLER
+    from threadpoolctl import ThreadpoolController
+
+    if _CONTROLLER is None:
+        _CONTROLLER = ThreadpoolController()
+    return _CONTROLLER.limit(limits=1, user_api="blas")
+
+
 def run_episodes(batch: EpisodeBatch, policy: NumpyPolicy, seeds, explore_seeds=None, record: bool = False) -> dict:
     """One episode per seed on ``batch`` (lock step); exploring when ``explore_seeds`` are given."""
     rngs = None if explore_seeds is None else [np.random.default_rng(s) for s in explore_seeds]
-    return batch.rollout(lambda o, ag, g: policy(o, g, rngs), list(seeds), record=record)
+    with _one_blas_thread():
+        return batch.rollout(lambda o, ag, g: policy(o, g, rngs), list(seeds), record=record)
 
 
 def _worker(conn, env_id: str, n: int, max_episode_steps: int | None, inherited=()) -> None:
