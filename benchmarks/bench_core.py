@@ -139,29 +139,49 @@ def _disable(algo, what: str) -> None:
         raise ValueError(what)
 
 
-def ours_update_ms(n: int, precision: str = "fp32", disable: str | None = None) -> float:
-    """Full cost per update of ``OffPolicy.train``: sampling + HER + normalisation + update."""
+_EPISODES: list = []
+
+
+def _build_ours(precision: str = "fp32", disable: str | None = None):
+    """An ``OffPolicy`` (td3_her) filled with the same 40 random-action FetchPush episodes."""
     from caher.algos import OffPolicy
     from caher.config import Config
     from caher.envs import EnvSpec, EpisodeBatch, reward_fn
 
+    env_batch = EpisodeBatch("FetchPush-v4", 10)
+    if not _EPISODES:
+        rng = np.random.default_rng(0)
+        for k in range(4):
+            _EPISODES.append(env_batch.rollout(lambda o, ag, g: rng.uniform(-1, 1, (len(o), 4)), list(range(k * 10, k * 10 + 10))))
     cfg = Config(algo="td3_her")
     cfg.agent.precision = precision
-    env_batch = EpisodeBatch("FetchPush-v4", 10)
-    spec = EnvSpec.of(env_batch.envs[0])
-    algo = OffPolicy(cfg, spec, reward_fn(env_batch.envs[0]), torch.device("cpu"))
+    algo = OffPolicy(cfg, EnvSpec.of(env_batch.envs[0]), reward_fn(env_batch.envs[0]), torch.device("cpu"))
+    env_batch.close()
     if disable:
         _disable(algo, disable)
-    rng = np.random.default_rng(0)
-    for k in range(4):
-        algo.observe(env_batch.rollout(lambda o, ag, g: rng.uniform(-1, 1, (len(o), 4)), list(range(k * 10, k * 10 + 10))))
-    algo.train(40)
-    t = time.perf_counter()
-    done = 0
-    while done < n:
-        algo.train(40)
-        done += 40
-    return (time.perf_counter() - t) / done * 1e3
+    for ep in _EPISODES:
+        algo.observe(ep)
+    algo.train(40)  # warm-up
+    return algo
+
+
+def interleaved_ms(algos: dict, n: int, rounds: int = 5) -> dict:
+    """Median ms per update of each algo's ``train``, measured in ``rounds`` interleaved slices so
+    that the machine's drift (a noisy VM here) hits every variant alike."""
+    per = max(1, n // rounds // 40)
+    times: dict = {k: [] for k in algos}
+    for _ in range(rounds):
+        for k, algo in algos.items():
+            t = time.perf_counter()
+            for _ in range(per):
+                algo.train(40)
+            times[k].append((time.perf_counter() - t) / (per * 40) * 1e3)
+    return {k: float(np.median(v)) for k, v in times.items()}
+
+
+def ours_update_ms(n: int, precision: str = "fp32", disable: str | None = None) -> float:
+    """Full cost per update of ``OffPolicy.train``: sampling + HER + normalisation + update."""
+    return interleaved_ms({"x": _build_ours(precision, disable)}, n, rounds=1)["x"]
 
 
 def sb3(steps: int, updates: int):
@@ -229,13 +249,18 @@ def main() -> None:
         print(f"--- {th} torch thread(s)")
         for prec in a.precision:
             bare[th, prec] = bare_update_ms(n, bf16=prec == "bf16")
-            ours[th, prec] = ours_update_ms(n, prec)
             print(f"(b) ceiling  bare PyTorch TD3 update, {prec}: {1e3 / bare[th, prec]:8.1f} updates/s ({bare[th, prec]:.2f} ms)")
+        # ours in every precision and with each fast path off, interleaved (median of 5 slices)
+        variants = {("ours", p): _build_ours(p) for p in dict.fromkeys(["fp32", *a.precision])}
+        variants.update({("without", fp): _build_ours("fp32", fp) for fp in FAST_PATHS})
+        ms = interleaved_ms(variants, 2 * n)
+        for prec in dict.fromkeys(["fp32", *a.precision]):
+            ours[th, prec] = ms["ours", prec]
             print(f"    ours     OffPolicy.train per update, {prec}: {1e3 / ours[th, prec]:8.1f} updates/s "
                   f"({ours[th, prec]:.2f} ms, incl. sampling+HER)")
         for fp in FAST_PATHS:
-            ms = ours_update_ms(n, "fp32", disable=fp)
-            print(f"    without {fp:<15} {1e3 / ms:8.1f} updates/s ({ms:.2f} ms; {FAST_PATHS[fp]})")
+            m = ms["without", fp]
+            print(f"    fp32 without {fp:<15} {1e3 / m:8.1f} updates/s ({m:.2f} ms, {m / ours[th, 'fp32']:.2f}x; {FAST_PATHS[fp]})")
         s = sb3(1000 if q else 5000, 100 if q else 1000)
         sb3_res[th] = s
         if s:
