@@ -83,6 +83,23 @@ def success_fn(env: gym.Env):
     return lambda ag, g: (r(ag, g) == 0.0).astype(np.float32)
 
 
+def episode_arrays(spec: EnvSpec, seeds, record: bool = False) -> dict[str, np.ndarray]:
+    """Zeroed arrays for one episode per seed, in the layout ``EpisodeBatch.rollout`` returns."""
+    k, T = len(seeds), spec.horizon
+    out = {
+        "observation": np.zeros((k, T + 1, spec.obs_dim), np.float32),
+        "achieved_goal": np.zeros((k, T + 1, spec.goal_dim), np.float32),
+        "desired_goal": np.zeros((k, T + 1, spec.goal_dim), np.float32),
+        "action": np.zeros((k, T, spec.act_dim), np.float32),
+        "success": np.zeros(k, np.float32),
+        "seed": np.asarray(seeds, np.int64),
+    }
+    if record:
+        out["object_pos"] = np.zeros((k, T + 1, 3), np.float32)
+        out["object_velp"] = np.zeros((k, T + 1, 3), np.float32)
+    return out
+
+
 class EpisodeBatch:
     """``n`` envs stepped in lock step for whole fixed-length episodes.
 
@@ -105,18 +122,8 @@ class EpisodeBatch:
         """
         k = len(seeds)
         envs = self.envs[:k]
-        T, s = self.spec.horizon, self.spec
-        out = {
-            "observation": np.zeros((k, T + 1, s.obs_dim), np.float32),
-            "achieved_goal": np.zeros((k, T + 1, s.goal_dim), np.float32),
-            "desired_goal": np.zeros((k, T + 1, s.goal_dim), np.float32),
-            "action": np.zeros((k, T, s.act_dim), np.float32),
-            "success": np.zeros(k, np.float32),
-            "seed": np.asarray(seeds, np.int64),
-        }
-        if record:
-            out["object_pos"] = np.zeros((k, T + 1, 3), np.float32)
-            out["object_velp"] = np.zeros((k, T + 1, 3), np.float32)
+        T = self.spec.horizon
+        out = episode_arrays(self.spec, seeds, record)
         for i, (env, seed) in enumerate(zip(envs, seeds)):
             o, _ = env.reset(seed=int(seed))
             self._store(out, i, 0, o, env, record)
@@ -200,19 +207,8 @@ class VectorEpisodeBatch:
         if not 0 < k <= self.n:
             raise ValueError(f"{k} seeds for a batch of {self.n} envs")
         all_seeds = [int(x) for x in seeds] + [int(seeds[-1]) + 1 + j for j in range(self.n - k)]
-        T, s = self.spec.horizon, self.spec
-        n = self.n
-        out = {
-            "observation": np.zeros((n, T + 1, s.obs_dim), np.float32),
-            "achieved_goal": np.zeros((n, T + 1, s.goal_dim), np.float32),
-            "desired_goal": np.zeros((n, T + 1, s.goal_dim), np.float32),
-            "action": np.zeros((n, T, s.act_dim), np.float32),
-            "success": np.zeros(n, np.float32),
-            "seed": np.asarray(all_seeds, np.int64),
-        }
-        if record:
-            out["object_pos"] = np.zeros((n, T + 1, 3), np.float32)
-            out["object_velp"] = np.zeros((n, T + 1, 3), np.float32)
+        T = self.spec.horizon
+        out = episode_arrays(self.spec, all_seeds, record)
         o, info = self.venv.reset(seed=all_seeds)
         self._store(out, 0, o, info, record)
         for t in range(T):
