@@ -1,4 +1,4 @@
-"""Goal-env factory and a lock-step batch of episodes.
+"""Goal-env factory, a lock-step batch of episodes, and the same on Gymnasium's vector envs.
 
 Only the env's own vectorised ``compute_reward`` is used as reward (sparse 0/-1 at 5 cm).
 """
