@@ -195,13 +195,13 @@ class Trainer:
         self.tracker.log_artifact(self.run_dir / POLICY)
 
     # -- the loop ------------------------------------------------------------------------------
-    def collect(self, envs, seeds: list[int], first_episode: int | None = None, record: bool = False) -> dict:
+    def collect(self, envs, seeds: list[int], first_episode: int | None = None, record: bool = False, pol=None) -> dict:
         """One episode per seed; exploring (training episodes numbered from ``first_episode``) or
-        deterministic (``first_episode=None``)."""
+        deterministic (``first_episode=None``). ``pol``: a collection policy snapshot to reuse."""
         if not self.episode_policy:
             explore = first_episode is not None
             return envs.rollout(lambda o, ag, g: self.algo.act(o, ag, g, explore=explore, rng=self.rng), seeds, record=record)
-        pol = self.algo.collection_policy()
+        pol = pol or self.algo.collection_policy()
         ex = None if first_episode is None else [explore_seed(self.cfg.seed, first_episode + i) for i in range(len(seeds))]
         if isinstance(envs, ProcessEpisodeBatch):
             return envs.rollout(pol, seeds, ex, record)
@@ -209,10 +209,11 @@ class Trainer:
 
     def evaluate(self, epoch: int) -> dict:
         n, b = self.cfg.train.eval_episodes, self.eval_envs
+        pol = self.algo.collection_policy() if self.episode_policy else None  # one snapshot for all chunks
         parts = []
         for start in range(0, n, b.n):
             seeds = [eval_seed(self.cfg.seed, epoch, i, n) for i in range(start, min(n, start + b.n))]
-            parts.append(self.collect(b, seeds, record=True))
+            parts.append(self.collect(b, seeds, record=True, pol=pol))
         return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
 
     def run(self) -> dict:
