@@ -125,7 +125,7 @@ class TrainConfig:
     checkpoint_every: int = 1  # epochs
     progress: bool = True
     # Intra-op threads for updates: 0 = auto (measure 1 and 2 threads and use the faster, see
-    # caher.trainer.ThreadTuner; 2 is ~1.8x faster on an idle 2-core machine, far slower when
+    # caher.trainer.ThreadTuner; 2 is ~1.5x faster on an idle 2-core machine, far slower when
     # another process uses the second core); N > 0 = fixed.
     torch_threads: int = 0
     # How the n_envs episodes of a cycle are collected: "inline" (lock step in this process),

@@ -26,8 +26,9 @@ def mlp(inp: int, out: int, hidden: int, layers: int) -> nn.Sequential:
     return nn.Sequential(*mods)
 
 
-def _bf16(x: torch.Tensor):
-    return torch.autocast(x.device.type, dtype=torch.bfloat16)
+def _hidden_precision(x: torch.Tensor, bf16: bool):
+    """bfloat16 autocast for the hidden layers when ``bf16``, else nothing."""
+    return torch.autocast(x.device.type, dtype=torch.bfloat16) if bf16 else nullcontext()
 
 
 class Actor(nn.Module):
@@ -39,9 +40,7 @@ class Actor(nn.Module):
         self.bf16 = bf16
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        if not self.bf16:
-            return torch.tanh(self.net(x))
-        with _bf16(x):
+        with _hidden_precision(x, self.bf16):
             h = self.net[:-1](x)
         return torch.tanh(self.net[-1](h.float()))
 
@@ -73,7 +72,7 @@ class Critics(nn.Module):
 
     def forward(self, x: torch.Tensor, a: torch.Tensor) -> torch.Tensor:
         h = torch.cat([x, a], -1).unsqueeze(0).expand(self.n, -1, -1)
-        with _bf16(h) if self.bf16 else nullcontext():
+        with _hidden_precision(h, self.bf16):
             for layer in self.layers:
                 h = torch.relu(layer(h))
         return self.out(h.float()).squeeze(-1)
@@ -81,7 +80,7 @@ class Critics(nn.Module):
     def q1(self, x: torch.Tensor, a: torch.Tensor) -> torch.Tensor:
         """The first critic alone (the actor's objective), without computing the others."""
         h = torch.cat([x, a], -1)
-        with _bf16(h) if self.bf16 else nullcontext():
+        with _hidden_precision(h, self.bf16):
             for layer in self.layers:
                 h = torch.relu(torch.addmm(layer.bias[0], h, layer.weight[0]))
         return torch.addmm(self.out.bias[0], h.float(), self.out.weight[0]).squeeze(-1)

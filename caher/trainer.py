@@ -58,7 +58,7 @@ def eval_seed(seed: int, epoch: int, i: int, n: int) -> int:
 class ThreadTuner:
     """Chooses torch's intra-op thread count for each cycle of updates from measured speed.
 
-    On 2 cores, 2 threads make an update ~1.8x faster on an idle machine but several times slower
+    On 2 cores, 2 threads make an update ~1.5x faster on an idle machine but several times slower
     when another process holds the other core (OpenMP threads spin-wait), so the choice is
     measured, not assumed: each option is tried once, then the fastest is used, re-probing the
     other options every ``probe_every`` cycles. Results do not depend on the choice (the update's
