@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .envs import EpisodeBatch
+from .envs import EnvSpec, EpisodeBatch, make_env
 
 
 def explore_seed(seed: int, episode: int) -> list[int]:
@@ -156,8 +156,6 @@ class ProcessEpisodeBatch:
                     os.environ[k] = v
         for c in self.conns:
             self._recv(c)
-        from .envs import EnvSpec, make_env
-
         probe = make_env(env_id, max_episode_steps)
         self.spec = EnvSpec.of(probe)
         probe.close()
