@@ -57,7 +57,7 @@ bench-caher: setup
 
 # CAHER's parts switched off one at a time, 3 seeds x 3 epochs on FetchPush-v4 (mean +- sd).
 bench-ablation: setup
-	$(BIN)/python benchmarks/ablation.py --seeds 0 1 2 --epochs 3 -- task=push train.eval_episodes=50
+	$(BIN)/python benchmarks/ablation.py --seeds 0 1 2 --epochs 3 -- task=push train.eval_episodes=100
 
 # Every algorithm for a few epochs on FetchPush-v4, one summary line each.
 bench-algos: setup

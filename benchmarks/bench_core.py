@@ -6,8 +6,8 @@
     sampling with HER, normalisation, twin-critic update) per update;
 (c) Stable-Baselines3 TD3 + HerReplayBuffer on the same env, nets, batch and update-to-data ratio
     (needs ``pip install -e .[bench]``; skipped otherwise);
-(d) our end-to-end epoch (100 episodes, 2000 updates) wall time and its split, per collection
-    mode and precision.
+(d) our end-to-end epoch (100 episodes, the default updates per cycle) wall time and its split,
+    per collection mode and precision.
 Each fast path of (b) is also switched off alone. Ends with one line of ratios per precision. Options: ``--quick`` for a short smoke run, ``--threads N``.
 """
 
@@ -18,6 +18,7 @@ import contextlib
 import platform
 import sys
 import time
+from fractions import Fraction
 from pathlib import Path
 
 import numpy as np
@@ -25,9 +26,11 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from caher.config import TaskConfig, TrainConfig  # noqa: E402
 from caher.envs import make_env  # noqa: E402
 
 B, H, OBS, G, A = 256, 256, 25, 3, 4
+CHUNK = TrainConfig().updates_per_cycle  # updates per ``train`` call, as in a training cycle
 
 
 def env_steps_per_s(n: int) -> float:
@@ -105,7 +108,7 @@ class _SeparateCritics(torch.nn.Module):
 
 FAST_PATHS = {
     "batched_critics": "both critics in one baddbmm module (off: two MLPs called in turn)",
-    "chunked": "a cycle's 40 batches drawn, moved and normalised in one call (off: one draw per update)",
+    "chunked": "a cycle's batches drawn, moved and normalised in one call (off: one draw per update)",
     "fused_adam": "fused Adam (off: the plain per-tensor loop)",
     "foreach_polyak": "polyak as one foreach lerp (off: a Python loop over tensors)",
     "frozen_critic": "actor step skips critic weight gradients (off: computes them)",
@@ -161,27 +164,33 @@ def _build_ours(precision: str = "fp32", disable: str | None = None):
         _disable(algo, disable)
     for ep in _EPISODES:
         algo.observe(ep)
-    algo.train(40)  # warm-up
+    algo.train(CHUNK)  # warm-up
     return algo
 
 
 def interleaved_ms(algos: dict, n: int, rounds: int = 5) -> dict:
     """Median ms per update of each algo's ``train``, measured in ``rounds`` interleaved slices so
     that the machine's drift (a noisy VM here) hits every variant alike."""
-    per = max(1, n // rounds // 40)
+    per = max(1, n // rounds // CHUNK)
     times: dict = {k: [] for k in algos}
     for _ in range(rounds):
         for k, algo in algos.items():
             t = time.perf_counter()
             for _ in range(per):
-                algo.train(40)
-            times[k].append((time.perf_counter() - t) / (per * 40) * 1e3)
+                algo.train(CHUNK)
+            times[k].append((time.perf_counter() - t) / (per * CHUNK) * 1e3)
     return {k: float(np.median(v)) for k, v in times.items()}
 
 
 def ours_update_ms(n: int, precision: str = "fp32", disable: str | None = None) -> float:
     """Full cost per update of ``OffPolicy.train``: sampling + HER + normalisation + update."""
     return interleaved_ms({"x": _build_ours(precision, disable)}, n, rounds=1)["x"]
+
+
+def utd() -> Fraction:
+    """Our default update-to-data ratio: updates per cycle over the cycle's env steps."""
+    t = TrainConfig()
+    return Fraction(t.updates_per_cycle, t.n_envs * TaskConfig().max_episode_steps).limit_denominator(50)
 
 
 def sb3(steps: int, updates: int):
@@ -196,7 +205,8 @@ def sb3(steps: int, updates: int):
                 policy_kwargs=dict(net_arch=[H, H, H]), replay_buffer_class=HerReplayBuffer,
                 replay_buffer_kwargs=dict(n_sampled_goal=4, goal_selection_strategy="future"),
                 action_noise=NormalActionNoise(np.zeros(4), 0.2 * np.ones(4)),
-                learning_starts=1000, train_freq=(5, "step"), gradient_steps=2,  # 0.4 updates/step = ours
+                # gradient_steps per train_freq steps = our updates per env step
+                learning_starts=1000, train_freq=(utd().denominator, "step"), gradient_steps=utd().numerator,
                 device="cpu", verbose=0, seed=0)
     model.learn(total_timesteps=1000)  # fill the buffer
     t = time.perf_counter()
@@ -208,13 +218,13 @@ def sb3(steps: int, updates: int):
     return ups, tps
 
 
-def ours_epoch(episodes: int, updates_per_cycle: int, vector_env: str = "auto", precision: str = "fp32") -> dict:
+def ours_epoch(episodes: int, vector_env: str = "auto", precision: str = "fp32") -> dict:
     from caher.config import Config
     from caher.trainer import Trainer
     import tempfile
 
     cfg = Config(algo="td3_her")
-    cfg.train.epochs, cfg.train.episodes_per_epoch, cfg.train.updates_per_cycle = 1, episodes, updates_per_cycle
+    cfg.train.epochs, cfg.train.episodes_per_epoch = 1, episodes
     cfg.train.progress, cfg.mlflow.enabled = False, True
     cfg.train.vector_env, cfg.agent.precision = vector_env, precision
     d = tempfile.mkdtemp(prefix="caher-bench-")
@@ -264,14 +274,14 @@ def main() -> None:
         s = sb3(1000 if q else 5000, 100 if q else 1000)
         sb3_res[th] = s
         if s:
-            print(f"(c) SB3      TD3+HerReplayBuffer train, fp32: {s[0]:8.1f} updates/s;  learn at 0.4 updates/step: {s[1]:.0f} timesteps/s")
+            print(f"(c) SB3      TD3+HerReplayBuffer train, fp32: {s[0]:8.1f} updates/s;  learn at {float(utd()):.2g} updates/step: {s[1]:.0f} timesteps/s")
         else:
             print("(c) SB3      not installed (pip install -e .[bench])")
     torch.set_num_threads(1)
     eps = 10 if q else 100
     epochs = {}
     for vec, prec in [("inline", "fp32"), ("async", "fp32"), ("process", "fp32")] + [("process", p) for p in a.precision if p != "fp32"]:
-        m = ours_epoch(eps, 40, vec, prec)
+        m = ours_epoch(eps, vec, prec)
         epochs[vec, prec] = m["epoch_wall_s"]
         split = {k.split("/")[1]: m[k] for k in m if k.startswith("time/")}
         print(f"(d) epoch    {eps} episodes, {int(m['updates'])} updates, {vec} envs, {prec}, auto threads: {m['epoch_wall_s']:.1f}s  "

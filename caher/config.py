@@ -119,7 +119,10 @@ class TrainConfig:
     epochs: int = 20
     episodes_per_epoch: int = 100
     n_envs: int = 2  # episodes collected side by side per cycle
-    updates_per_cycle: int = 40  # gradient updates after each cycle of n_envs episodes
+    # Gradient updates after each cycle of n_envs episodes. 100 = one update per env step (as
+    # Stable-Baselines3's default); the paper does not say, the original HER code did 40 (0.4 per
+    # step), which learns Push about half as fast per epoch here (see README, Benchmarks).
+    updates_per_cycle: int = 100
     eval_episodes: int = 10
     ema_beta: float = 0.9  # eq. 20 of the paper
     checkpoint_every: int = 1  # epochs
