@@ -46,9 +46,12 @@ bench: setup
 	$(BIN)/python benchmarks/bench_core.py
 
 # Time to solve: td3_caher until eval success >= 0.9 (Push; PickAndPlace also reports its first >= 0.8), 2000 high demos.
+# 0.4 updates per env step (the original HER code's 40 per cycle): less learning per epoch than the
+# default 1, but more per second (see README, Benchmarks).
+SOLVE = train.updates_per_cycle=40
 bench-solve: setup
-	$(BIN)/python benchmarks/train_curve.py algo=td3_caher task=push train.epochs=20 --stop-at 0.9
-	$(BIN)/python benchmarks/train_curve.py algo=td3_caher task=pick_and_place train.epochs=30 --stop-at 0.9
+	$(BIN)/python benchmarks/train_curve.py algo=td3_caher task=push train.epochs=20 $(SOLVE) --stop-at 0.9
+	$(BIN)/python benchmarks/train_curve.py algo=td3_caher task=pick_and_place train.epochs=30 $(SOLVE) --stop-at 0.9
 
 # The method's learning curves (issue 4): 100 eval episodes per epoch, one seed.
 bench-caher: setup
