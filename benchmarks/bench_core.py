@@ -274,7 +274,7 @@ def main() -> None:
         s = sb3(1000 if q else 5000, 100 if q else 1000)
         sb3_res[th] = s
         if s:
-            print(f"(c) SB3      TD3+HerReplayBuffer train, fp32: {s[0]:8.1f} updates/s;  learn at {float(utd()):.2g} updates/step: {s[1]:.0f} timesteps/s")
+            print(f"(c) SB3      TD3+HerReplayBuffer train, fp32: {s[0]:8.1f} updates/s;  learn at {float(utd()):.2g} update(s) per env step: {s[1]:.0f} timesteps/s")
         else:
             print("(c) SB3      not installed (pip install -e .[bench])")
     torch.set_num_threads(1)
