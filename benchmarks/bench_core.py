@@ -31,6 +31,8 @@ from caher.envs import make_env  # noqa: E402
 
 B, H, OBS, G, A = 256, 256, 25, 3, 4
 CHUNK = TrainConfig().updates_per_cycle  # updates per ``train`` call, as in a training cycle
+# our default update-to-data ratio: a cycle's updates over its env steps
+UTD = Fraction(CHUNK, TrainConfig().n_envs * TaskConfig().max_episode_steps).limit_denominator(50)
 
 
 def env_steps_per_s(n: int) -> float:
@@ -182,17 +184,6 @@ def interleaved_ms(algos: dict, n: int, rounds: int = 5) -> dict:
     return {k: float(np.median(v)) for k, v in times.items()}
 
 
-def ours_update_ms(n: int, precision: str = "fp32", disable: str | None = None) -> float:
-    """Full cost per update of ``OffPolicy.train``: sampling + HER + normalisation + update."""
-    return interleaved_ms({"x": _build_ours(precision, disable)}, n, rounds=1)["x"]
-
-
-def utd() -> Fraction:
-    """Our default update-to-data ratio: updates per cycle over the cycle's env steps."""
-    t = TrainConfig()
-    return Fraction(t.updates_per_cycle, t.n_envs * TaskConfig().max_episode_steps).limit_denominator(50)
-
-
 def sb3(steps: int, updates: int):
     """SB3 TD3 + HER: (updates/s of model.train, timesteps/s of learn at our update-to-data ratio)."""
     try:
@@ -206,7 +197,7 @@ def sb3(steps: int, updates: int):
                 replay_buffer_kwargs=dict(n_sampled_goal=4, goal_selection_strategy="future"),
                 action_noise=NormalActionNoise(np.zeros(4), 0.2 * np.ones(4)),
                 # gradient_steps per train_freq steps = our updates per env step
-                learning_starts=1000, train_freq=(utd().denominator, "step"), gradient_steps=utd().numerator,
+                learning_starts=1000, train_freq=(UTD.denominator, "step"), gradient_steps=UTD.numerator,
                 device="cpu", verbose=0, seed=0)
     model.learn(total_timesteps=1000)  # fill the buffer
     t = time.perf_counter()
@@ -274,7 +265,7 @@ def main() -> None:
         s = sb3(1000 if q else 5000, 100 if q else 1000)
         sb3_res[th] = s
         if s:
-            print(f"(c) SB3      TD3+HerReplayBuffer train, fp32: {s[0]:8.1f} updates/s;  learn at {float(utd()):.2g} update(s) per env step: {s[1]:.0f} timesteps/s")
+            print(f"(c) SB3      TD3+HerReplayBuffer train, fp32: {s[0]:8.1f} updates/s;  learn at {float(UTD):.2g} update(s) per env step: {s[1]:.0f} timesteps/s")
         else:
             print("(c) SB3      not installed (pip install -e .[bench])")
     torch.set_num_threads(1)
