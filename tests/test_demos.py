@@ -211,6 +211,12 @@ def test_ensure_standard_builds_once(tmp_path, monkeypatch, small):
     with pytest.raises(DemoDataError, match="no standard demo set of 300"):
         ensure_standard(tmp_path, "push", "high", 300)
     assert standard_path(tmp_path, "FetchPush-v4", "high", 20000).name == "push-high-20000-seed1.npz"
+    # A cache made by another version's preset (here: less action noise) is refused, not reused.
+    p2000 = standard_path(tmp_path, "pick_and_place", "low", 2000)
+    e2000, m2000 = load(p2000)
+    save(p2000, e2000, dict(m2000, expert_params=dict(m2000["expert_params"], noise=0.02)))
+    with pytest.raises(DemoDataError, match="other expert settings.*delete it to rebuild"):
+        ensure_standard(tmp_path, "pick_and_place", "low", 2000)
 
 
 def test_cli(tmp_path, capsys):

@@ -431,6 +431,11 @@ def _standard_meta_ok(path: Path, meta: dict, task: str, quality: str, count: in
         raise DemoDataError(
             f"cached demos file {path} holds {diff}, not the standard set {want}: delete it to rebuild"
         )
+    if meta.get("expert_params") != preset(task, quality).to_dict():
+        raise DemoDataError(
+            f"cached demos file {path} was made with other expert settings than this version's {quality!r} "
+            f"preset (an older caher?): delete it to rebuild"
+        )
 
 
 def ensure_standard(

@@ -77,18 +77,21 @@ class ExpertParams:
 
 # Named presets, one row per (task, quality). ``flaw_prob`` is the calibrated knob: an episode is
 # flawed when its first draw is below it, so raising it only adds flawed episodes and the success
-# rate is monotone in it; everything else was fixed first. Rates measured over the standard
-# 2000-episode sets (seed 0; mujoco 3.11.0, gymnasium-robotics 1.4.2), target in brackets; "flawed"
+# rate is monotone in it; everything else was fixed first. Both qualities carry the same action
+# noise (0.1): the closed-loop experts correct it, and demos that try more actions teach the
+# critic more (README, Demonstrations). Rates measured over the standard 2000-episode sets (seed 0; mujoco 3.11.0, gymnasium-robotics 1.4.2), target in brackets; "flawed"
 # and "clean" are the same 2000 episodes with flaw_prob forced to 1 and 0. One 2000-episode set
 # takes 95-120 s on one CPU core.
 PRESETS: dict[tuple[str, str], ExpertParams] = {
-    # 0.9965 (0.996); flawed 0.308, clean 1.000.
-    ("push", "high"): ExpertParams(noise=0.02, flaw_prob=0.004, flaws=FLAW_KINDS["push"]),
+    # 0.9960 (0.996) with no flawed episodes: the action noise alone fails 0.4 %. Hesitations are
+    # left out because with them even clean episodes reach only 0.983.
+    ("push", "high"): ExpertParams(noise=0.1, flaw_prob=0.0, flaws=FLAW_KINDS["push"]),
     # 0.5880 (0.587); flawed 0.315, clean 0.983.
     ("push", "low"): ExpertParams(noise=0.1, pause_prob=0.03, flaw_prob=0.58, flaws=FLAW_KINDS["push"]),
-    # 0.9845 (0.985); flawed 0.287, clean 1.000.
+    # 0.9850 (0.985); the same noise and hesitations as low, fewer flawed episodes.
     ("pick_and_place", "high"): ExpertParams(
-        noise=0.02, flaw_prob=0.014, flaws=FLAW_KINDS["pick_and_place"], offset=(0.03, 0.05), drop_frac=(0.1, 0.7)
+        noise=0.1, pause_prob=0.03, flaw_prob=0.011, flaws=FLAW_KINDS["pick_and_place"],
+        offset=(0.03, 0.05), drop_frac=(0.1, 0.7),
     ),
     # 0.5285 (0.529); flawed 0.257, clean 0.997.
     ("pick_and_place", "low"): ExpertParams(
