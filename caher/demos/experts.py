@@ -79,9 +79,10 @@ class ExpertParams:
 # flawed when its first draw is below it, so raising it only adds flawed episodes and the success
 # rate is monotone in it; everything else was fixed first. Both qualities carry the same action
 # noise (0.1): the closed-loop experts correct it, and demos that try more actions teach the
-# critic more (README, Demonstrations). Rates measured over the standard 2000-episode sets (seed 0; mujoco 3.11.0, gymnasium-robotics 1.4.2), target in brackets; "flawed"
-# and "clean" are the same 2000 episodes with flaw_prob forced to 1 and 0. One 2000-episode set
-# takes 95-120 s on one CPU core.
+# critic more (README, Demonstrations). Rates measured over the standard 2000-episode sets (seed
+# 0; mujoco 3.11.0, gymnasium-robotics 1.4.2), target in brackets; "flawed" and "clean" are the
+# same 2000 episodes with flaw_prob forced to 1 and 0. One 2000-episode set takes 95-120 s on one
+# CPU core.
 PRESETS: dict[tuple[str, str], ExpertParams] = {
     # 0.9960 (0.996) with no flawed episodes: the action noise alone fails 0.4 %. Hesitations are
     # left out because with them even clean episodes reach only 0.983.
