@@ -121,8 +121,8 @@ class TrainConfig:
     n_envs: int = 2  # episodes collected side by side per cycle
     # Gradient updates after each cycle of n_envs episodes. 100 = one update per env step (as
     # Stable-Baselines3's default); the paper does not say, the original HER code did 40 (0.4 per
-    # step), which learns Push less per epoch (epoch 3: 0.57 against 0.80, 3 seeds) but more per
-    # wall second here (see README, Benchmarks).
+    # step), which learned Push less per epoch (epoch 3: 0.57 against 0.80, 3 seeds, earlier
+    # high-quality demo sets) but more per wall second here (see README, Benchmarks).
     updates_per_cycle: int = 100
     eval_episodes: int = 10
     ema_beta: float = 0.9  # eq. 20 of the paper
