@@ -8,7 +8,7 @@ STAMP := $(VENV)/.setup-stamp
 TORCH := torch==2.13.0
 NPROC := $(shell nproc 2>/dev/null || echo 1)
 
-.PHONY: bench-ablation setup test train demos mlflow-ui mlflow-ui-stop bench bench-solve bench-caher bench-algos clean
+.PHONY: bench-ablation setup test train demos mlflow-ui mlflow-ui-stop bench bench-solve bench-caher bench-caher-bc bench-algos clean
 
 setup: $(STAMP)
 
@@ -57,6 +57,11 @@ bench-solve: setup
 bench-caher: setup
 	$(BIN)/python benchmarks/train_curve.py algo=td3_caher task=push train.epochs=10 train.eval_episodes=100
 	$(BIN)/python benchmarks/train_curve.py algo=td3_caher task=pick_and_place train.epochs=20 train.eval_episodes=100
+
+# The same curves for td3_caher_bc (beyond the paper: + Q-filtered BC, Gaussian exploration only).
+bench-caher-bc: setup
+	$(BIN)/python benchmarks/train_curve.py algo=td3_caher_bc task=push train.epochs=10 train.eval_episodes=100
+	$(BIN)/python benchmarks/train_curve.py algo=td3_caher_bc task=pick_and_place train.epochs=10 train.eval_episodes=100
 
 # CAHER's parts switched off one at a time, 3 seeds x 3 epochs on FetchPush-v4 (mean +- sd).
 bench-ablation: setup
