@@ -4,8 +4,8 @@
     python benchmarks/bench_algos.py --algos ddpgfd gail --epochs 1 --episodes 4 --demos-path my.npz
     python benchmarks/bench_algos.py --mlflow --tracking-uri sqlite:///mlruns.db   # curves in MLflow
 
-Runs, one after the other, ``ddpg ddpg_her ddpgfd gail td3_her td3_her_demos td3_caher td3_caher_bc`` (or
-``--algos``) with the same seed, epoch accounting (``--episodes`` x 50 steps per epoch),
+Runs, one after the other, ``ddpg ddpg_her ddpgfd gail td3_her td3_her_demos td3_caher
+td3_caher_bc`` (or ``--algos``) with the same seed, epoch accounting (``--episodes`` x 50 steps per epoch),
 evaluation and metrics as ``caher-train``, and prints one summary line per algorithm: best and
 last eval success, wall seconds per epoch (with its collection / update split) and gradient
 updates. Presets with demos use the standard 2000-episode set of the task (built and cached in

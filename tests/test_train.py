@@ -111,19 +111,14 @@ def test_td3_caher_with_demos_logs_dataset_identity(tmp_path, small_demos):
 def test_td3_caher_bc_is_td3_caher_plus_filtered_bc_and_logs_it(tmp_path, small_demos):
     from omegaconf import OmegaConf
 
+    from caher.tracking import flatten
     from caher.trainer import Trainer
     from experiments.train import compose
 
-    def flat(d, prefix=""):
-        out = {}
-        for k, v in d.items():
-            out.update(flat(v, f"{prefix}{k}.") if isinstance(v, dict) else {f"{prefix}{k}": v})
-        return out
-
-    base, bc = (flat(OmegaConf.to_container(OmegaConf.structured(compose([f"algo={a}"]))))
-                for a in ("td3_caher", "td3_caher_bc"))
+    cfg_base, cfg_bc = compose(["algo=td3_caher"]), compose(["algo=td3_caher_bc"])
+    base, bc = (flatten(OmegaConf.to_container(OmegaConf.structured(c))) for c in (cfg_base, cfg_bc))
     assert {k for k in base if base[k] != bc[k]} == {"algo", "agent.random_eps", "actor.bc_weight"}
-    assert bc["actor.bc_weight"] > 0 and bc["agent.random_eps"] == 0 and bc["actor.bc_qfilter"]
+    assert cfg_bc.actor.bc_weight > 0 and cfg_bc.agent.random_eps == 0 and cfg_bc.actor.bc_qfilter
     cfg = compose(["algo=td3_caher_bc", "task=push", f"demos.path={small_demos}", *TINY, "mlflow.enabled=false"])
     tr = Trainer(cfg, tmp_path)
     tr.run()
