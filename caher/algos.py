@@ -41,6 +41,8 @@ class OffPolicy:
         self.prioritiser = self.make_prioritiser()
         if self.prioritiser is not None and self.demo_store is not None:
             self.prioritiser.insert("demo", np.arange(self.demo_store.size), self.demo_store)
+            if self.cfg.caher.fit_demos:
+                self.prioritiser.refit({"demo": self.demo_store})
         self.replay = self.make_replay(reward_fn)
 
     def make_prioritiser(self):
@@ -50,7 +52,7 @@ class OffPolicy:
 
         c = self.cfg.caher
         return CuriosityPrioritiser(c.density_model, c.n_components, c.max_fit_trajectories, seed=self.cfg.seed,
-                                    covariance=c.covariance)
+                                    covariance=c.covariance, fit_on=None if c.fit_demos else ("agent",))
 
     def make_replay(self, reward_fn):
         r, c = self.cfg.replay, self.cfg.caher

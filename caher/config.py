@@ -64,8 +64,12 @@ class CaherConfig:
     # isolated trajectory gets a collapsed component of its own and so the *highest* density,
     # the opposite of what curiosity needs (tests/test_density.py shows it).
     covariance: str = "diag"
-    # Trajectories used per refit (random subset of agent + demo buffers).
+    # Trajectories used per refit (random subset of the fitted buffers).
     max_fit_trajectories: int = 2000
+    # Fit the density model on demo trajectories too (and on demos alone before the first epoch
+    # ends). False = Algorithm 1, line 27: fit on the agent buffer R only; demos are still scored
+    # by that model and sampled by rank. Until the first refit every trajectory has rank 1 (uniform).
+    fit_demos: bool = True
 
 
 @dataclass

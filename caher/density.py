@@ -64,10 +64,11 @@ class CuriosityPrioritiser:
     """Per-store log densities of stored trajectories and the probabilities derived from them."""
 
     def __init__(self, kind: str = "bayesian", n_components: int = 3, max_fit: int = 2000, seed: int = 0,
-                 covariance: str = "diag"):
+                 covariance: str = "diag", fit_on: tuple[str, ...] | None = None):
         make_model(kind, n_components, seed, covariance)  # validate early
         self.kind, self.n_components, self.max_fit, self.seed = kind, n_components, max_fit, seed
         self.covariance = covariance
+        self.fit_on = fit_on  # store names the model is fitted on (None: all); all are scored
         self.model = None
         self.rng = np.random.default_rng(seed)
         self.logp: dict[str, np.ndarray] = {}
@@ -85,8 +86,6 @@ class CuriosityPrioritiser:
         arr = self.logp.setdefault(which, np.zeros(store.max_episodes))
         arr[slots] = self._score(trajectory_features(store.ag[slots]))
         self.size[which] = store.size
-        if self.model is None and which == "demo" and store.size >= self.n_components:
-            self.refit({"demo": store})
         self._probs.pop(which, None)
 
     def probs(self, which: str) -> np.ndarray | None:
@@ -97,11 +96,15 @@ class CuriosityPrioritiser:
         return self._probs[which]
 
     def refit(self, stores: dict) -> dict[str, float]:
-        """Refit on all stored trajectories (subsampled to ``max_fit``), then rescore them all."""
+        """Refit on the trajectories of the stores named in ``fit_on`` (all when None; subsampled
+        to ``max_fit``), then rescore every store's trajectories with the new model."""
         t0 = time.perf_counter()
         stores = {k: s for k, s in stores.items() if s is not None and s.size > 0}
         self.size.update({k: s.size for k, s in stores.items()})
-        feats = np.concatenate([trajectory_features(s.ag[: s.size]) for s in stores.values()])
+        fit = [s for k, s in stores.items() if self.fit_on is None or k in self.fit_on]
+        if not fit:
+            return {}
+        feats = np.concatenate([trajectory_features(s.ag[: s.size]) for s in fit])
         if len(feats) < self.n_components:
             return {}
         if len(feats) > self.max_fit:

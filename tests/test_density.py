@@ -70,3 +70,24 @@ def test_full_covariance_would_rank_an_isolated_outlier_as_most_common():
     pr.insert("agent", np.arange(store.size), store)
     pr.refit({"agent": store})
     assert np.argmin(pr.probs("agent")) == 7
+
+
+def test_fit_on_agent_only_fits_the_agent_store_and_still_ranks_demos():
+    """Algorithm 1, line 27: the model is trained on R; demos are scored by it and sampled by rank."""
+    agent = synthetic_store(outlier=7, seed=0)
+    demo = synthetic_store(outlier=11, seed=2)
+    demo.ag[:] += 1.0  # a cluster far from every agent trajectory
+    pr = CuriosityPrioritiser("bayesian", 3, max_fit=500, seed=0, fit_on=("agent",))
+    pr.insert("demo", np.arange(demo.size), demo)
+    pr.insert("agent", np.arange(agent.size), agent)
+    assert pr.model is None  # no fit before the agent store is refitted
+    pr.refit({"agent": agent, "demo": demo})
+    means = pr.model.means_.reshape(3, 11, 3)
+    assert means.max() < 0.9  # fitted on the agent cluster alone, not pulled towards the demos
+    assert np.argmax(pr.probs("agent")) == 7
+    pd = pr.probs("demo")
+    assert pd.shape == (demo.size,) and np.isclose(pd.sum(), 1.0) and pd.min() > 0
+    # fitted on both stores, the mixture spends a component on the demo cluster
+    both = CuriosityPrioritiser("bayesian", 3, max_fit=500, seed=0)
+    both.refit({"agent": agent, "demo": demo})
+    assert both.model.means_.max() > 0.9
