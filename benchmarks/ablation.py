@@ -27,6 +27,7 @@ VARIANTS = {
     "no action loss": ["algo=td3_caher", "actor.action_l2=0"],
     "td3_her_demos": ["algo=td3_her_demos"],
     "td3_her_demos + action loss": ["algo=td3_her_demos", "actor.action_l2=1"],
+    "density fit on demos too": ["algo=td3_caher", "caher.fit_demos=true"],
 }
 
 

@@ -69,7 +69,7 @@ class CaherConfig:
     # Fit the density model on demo trajectories too (and on demos alone before the first epoch
     # ends). False = Algorithm 1, line 27: fit on the agent buffer R only; demos are still scored
     # by that model and sampled by rank. Until the first refit every trajectory has rank 1 (uniform).
-    fit_demos: bool = True
+    fit_demos: bool = False
 
 
 @dataclass
