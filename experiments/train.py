@@ -22,6 +22,18 @@ log = logging.getLogger("caher")
 
 # Keys a resumed run may change; everything else comes from the run's saved config.
 RESUMABLE = ("train.epochs", "train.progress", "train.torch_threads", "train.vector_env", "device")
+# Keys added after runs were saved without them, with the value that matches how those runs
+# behaved (the new default differs), so that resuming an older run does not change its method.
+LEGACY_DEFAULTS = {"caher.fit_demos": True}
+
+
+def load_saved(path: Path) -> DictConfig:
+    """A run's saved config over the schema, keys it predates set to their old behaviour."""
+    saved = OmegaConf.load(path)
+    for key, old in LEGACY_DEFAULTS.items():
+        if OmegaConf.select(saved, key, default=None) is None:
+            OmegaConf.update(saved, key, old, force_add=True)
+    return OmegaConf.merge(OmegaConf.structured(Config), saved)
 
 
 def resolve(cfg: DictConfig) -> tuple[Config, Path, bool]:
@@ -31,7 +43,7 @@ def resolve(cfg: DictConfig) -> tuple[Config, Path, bool]:
         saved = run_dir / "config.yaml"
         if not saved.is_file():
             raise FileNotFoundError(f"resume={cfg.resume}: no config.yaml there; pass the run dir of an earlier caher-train run")
-        base = OmegaConf.merge(OmegaConf.structured(Config), OmegaConf.load(saved))
+        base = load_saved(saved)
         overrides = HydraConfig.get().overrides.task if HydraConfig.initialized() else []
         for o in overrides:
             key = o.split("=", 1)[0].lstrip("+~")

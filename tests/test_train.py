@@ -177,3 +177,21 @@ def test_killed_run_continues_from_last_checkpoint(tmp_path):
     client = mlflow.tracking.MlflowClient()
     steps = sorted({m.step for m in client.get_metric_history(df["run_id"][0], "env_steps")})
     assert steps[-1] == done + 1 and df["metrics.env_steps"][0] == (done + 1) * 4 * 50
+
+
+def test_resuming_a_run_saved_before_fit_demos_keeps_its_density_fit(tmp_path):
+    """Runs saved before ``caher.fit_demos`` existed fitted on demos too; resume must not switch them."""
+    from omegaconf import OmegaConf
+
+    from caher.config import Config
+    from experiments.train import load_saved
+
+    cfg = OmegaConf.to_container(OmegaConf.structured(Config))
+    cfg["caher"]["curiosity"] = True
+    del cfg["caher"]["fit_demos"]
+    OmegaConf.save(OmegaConf.create(cfg), tmp_path / "old.yaml")
+    assert load_saved(tmp_path / "old.yaml").caher.fit_demos is True
+    cfg["caher"]["fit_demos"] = False
+    OmegaConf.save(OmegaConf.create(cfg), tmp_path / "new.yaml")
+    assert load_saved(tmp_path / "new.yaml").caher.fit_demos is False
+    assert OmegaConf.structured(Config).caher.fit_demos is False  # new runs: Algorithm 1, line 27
