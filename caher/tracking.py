@@ -144,7 +144,7 @@ def _store_lock(uri: str):
     so that processes starting together create a new schema one at a time. flock(2) locks are separate from
     the POSIX (fcntl) locks SQLite takes on the database file itself (flock(2), "Notes"; SQLite docs, "File
     Locking And Concurrency"), and the folder, not a lock file, is locked so that nothing is left beside it."""
-    path = uri[len("sqlite:///"):] if uri.startswith("sqlite:///") and ":memory:" not in uri else None
+    path = sqlite_path(uri)
     fd = None
     if path is not None and fcntl is not None:
         try:
@@ -159,6 +159,33 @@ def _store_lock(uri: str):
     finally:
         if fd is not None:
             os.close(fd)  # closing the descriptor releases the lock
+
+
+def sqlite_path(uri: str) -> Path | None:
+    """The database file of an ``sqlite:///`` URI (relative to the working directory, as MLflow reads it)."""
+    return Path(uri[len("sqlite:///"):]) if uri.startswith("sqlite:///") and ":memory:" not in uri else None
+
+
+def artifact_root(uri: str) -> str | None:
+    """Where a new experiment of this store keeps its artifacts: ``<database folder>/mlruns`` for an
+    ``sqlite:///`` store, so that a store in a temporary folder keeps its artifacts there too (MLflow's
+    default is ``./mlruns`` of the working directory, mlflow/store/tracking/__init__.py
+    DEFAULT_LOCAL_FILE_AND_ARTIFACT_PATH); the server's own default (None) for any other store."""
+    path = sqlite_path(uri)
+    return (path.resolve().parent / "mlruns").as_uri() if path is not None else None
+
+
+def open_experiment(client, name: str, uri: str):
+    """The experiment ``name`` of the store behind ``client``, created with :func:`artifact_root` if missing
+    (a creation race lost to another process is a transient error: it is read again)."""
+    def get_or_create():
+        exp = client.get_experiment_by_name(name)
+        if exp is None:
+            client.create_experiment(name, artifact_location=artifact_root(uri))
+            exp = client.get_experiment_by_name(name)
+        return exp
+
+    return _retry(get_or_create)
 
 
 class Spool:
@@ -264,16 +291,15 @@ class Tracker:
         mlflow.set_tracking_uri(tracking_uri)
         try:
             with _store_lock(tracking_uri):
-                exp = _retry(mlflow.set_experiment, experiment)
+                exp = open_experiment(mlflow.tracking.MlflowClient(tracking_uri), experiment, tracking_uri)
             if exp is None:
                 raise RuntimeError(f"experiment {experiment!r} not found after creating it")
         except Exception as e:
             raise TrackingError(f"cannot open MLflow store {tracking_uri!r} ({_first_line(e)}): "
                                 "fix mlflow.tracking_uri or use mlflow.enabled=false") from None
-        # New runs start in this experiment by id, not in "the active one": when two processes create the
-        # experiment at once, the one that loses returns early from set_experiment without making it active
-        # (mlflow/tracking/fluent.py, set_experiment, RESOURCE_ALREADY_EXISTS branch), and its run would land
-        # in Default.
+        # New runs start in this experiment by id, not in "the active one" (mlflow.set_experiment is not
+        # called: when two processes create an experiment at once, the loser's set_experiment returns without
+        # making it active, mlflow/tracking/fluent.py, RESOURCE_ALREADY_EXISTS branch).
         self.experiment_id = exp.experiment_id
         self.client = mlflow.tracking.MlflowClient(tracking_uri)
 

@@ -248,11 +248,11 @@ def init_store(tracking_uri: str, experiment: str) -> None:
     logging.getLogger("alembic").setLevel(logging.WARNING)
     import mlflow
 
+    from caher.tracking import open_experiment
+
     mlflow.set_tracking_uri(tracking_uri)
-    client = mlflow.tracking.MlflowClient()
     try:
-        if client.get_experiment_by_name(experiment) is None:
-            client.create_experiment(experiment)
+        open_experiment(mlflow.tracking.MlflowClient(tracking_uri), experiment, tracking_uri)
     except Exception as e:
         raise SweepError(f"cannot open MLflow store {tracking_uri!r} ({str(e).splitlines()[0]}): fix tracking_uri=") from None
 

@@ -12,6 +12,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from caher.tracking import sqlite_path
+
 from .paper import MAKE_TARGET
 
 DEFAULT_URI = "sqlite:///mlruns.db"  # caher.config.MlflowConfig.tracking_uri
@@ -90,10 +92,9 @@ def _client(uri: str):
     os.environ.setdefault("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "false")
     logging.getLogger("alembic").setLevel(logging.WARNING)
     logging.getLogger("mlflow").setLevel(logging.WARNING)
-    if uri.startswith("sqlite:///"):
-        path = Path(uri[len("sqlite:///"):])
-        if not path.exists():  # opening it would create an empty store
-            return None
+    path = sqlite_path(uri)
+    if path is not None and not path.exists():  # opening it would create an empty store
+        return None
     from mlflow.tracking import MlflowClient
 
     return MlflowClient(tracking_uri=uri)
