@@ -30,7 +30,10 @@ class OffPolicy:
     chunked = True  # draw a cycle's batches in one call (see ``train``)
     learners = Agent.learners  # agent.learner values this class runs
 
-    def __init__(self, cfg: Config, spec: EnvSpec, reward_fn, device: torch.device, demos: dict | None = None):
+    def __init__(self, cfg: Config, spec: EnvSpec, reward_fn, device: torch.device, demos: dict | None = None,
+                 demo_store: EpisodeStore | None = None):
+        """``demo_store``: the demos already stored, shared read-only between the seeds of one process
+        (caher.stacked); built from ``demos`` when None."""
         check_learner(cfg, self.learners)
         self.cfg, self.spec, self.device = cfg, spec, device
         if type(self) is OffPolicy and cfg.extra:
@@ -43,8 +46,10 @@ class OffPolicy:
         self.demo_store = None
         if demos is not None:
             n = demos["action"].shape[0]
-            self.demo_store = EpisodeStore(spec, n * spec.horizon)
-            self.demo_store.add(demos)
+            if demo_store is None:
+                demo_store = EpisodeStore(spec, n * spec.horizon)
+                demo_store.add(demos)
+            self.demo_store = demo_store
             self.agent.update_normalizers(demos)
         self.prioritiser = self.make_prioritiser()
         if self.prioritiser is not None and self.demo_store is not None:

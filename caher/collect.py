@@ -87,6 +87,56 @@ class NumpyPolicy:
         return a if rngs is None else explore(a, rngs, self.expl_noise, self.random_eps)
 
 
+@dataclass
+class StackedNumpyPolicy:
+    """The collection policies of K seeds as one: row ``i`` of a batch is acted on by seed
+    ``owner[i]``'s actor and normalisers, and explores from its own generator, so each row gets
+    exactly what that seed's :class:`NumpyPolicy` would give it (tests/test_stacked.py). One
+    batched matmul per layer and step serves every seed: the rows are grouped by seed into a
+    zero-padded (seeds, rows, in) block."""
+
+    weights: list[tuple[np.ndarray, np.ndarray]]  # (S, in, out) float64 matrices and (S, out) biases
+    o_mean: np.ndarray  # (S, obs_dim) float64, and so on
+    o_std: np.ndarray
+    g_mean: np.ndarray
+    g_std: np.ndarray
+    norm_clip: float
+    obs_clip: float
+    expl_noise: float
+    random_eps: float
+    owner: np.ndarray  # (rows,) seed index of each row
+
+    def for_rows(self, idx) -> StackedNumpyPolicy:
+        """The policy of rows ``idx`` alone, with only the seeds they use (what a worker is sent)."""
+        own = self.owner[np.asarray(idx)]
+        used = np.unique(own)
+        return StackedNumpyPolicy([(W[used], b[used]) for W, b in self.weights], self.o_mean[used], self.o_std[used],
+                                  self.g_mean[used], self.g_std[used], self.norm_clip, self.obs_clip, self.expl_noise,
+                                  self.random_eps, np.searchsorted(used, own))
+
+    def deterministic(self, obs: np.ndarray, goal: np.ndarray) -> np.ndarray:
+        own = self.owner
+        if len(own) != len(obs):
+            raise ValueError(f"a stacked policy for {len(own)} rows got {len(obs)}")
+        # per-row statistics: the same elementwise rule as NumpyPolicy.deterministic
+        h = network_input(obs, goal, (self.o_mean[own], self.o_std[own], self.norm_clip),
+                          (self.g_mean[own], self.g_std[own], self.norm_clip), self.obs_clip)
+        order = np.argsort(own, kind="stable")
+        counts = np.bincount(own, minlength=len(self.o_mean))
+        pos = np.empty(len(own), np.int64)
+        pos[order] = np.arange(len(own)) - np.repeat(np.cumsum(counts) - counts, counts)
+        x = np.zeros((len(counts), int(counts.max()), h.shape[1]))
+        x[own, pos] = h
+        for W, b in self.weights[:-1]:
+            x = np.maximum(x @ W + b[:, None, :], 0.0)
+        W, b = self.weights[-1]
+        return np.tanh(x @ W + b[:, None, :])[own, pos].astype(np.float32)
+
+    def __call__(self, obs: np.ndarray, goal: np.ndarray, rngs=None) -> np.ndarray:
+        a = self.deterministic(obs, goal)
+        return a if rngs is None else explore(a, rngs, self.expl_noise, self.random_eps)
+
+
 _CONTROLLER = None
 
 
@@ -193,7 +243,8 @@ class ProcessEpisodeBatch:
         chunks = [c for c in np.array_split(np.arange(k), min(self.workers, k)) if len(c)]
         for conn, idx in zip(self.conns, chunks):
             ex = None if explore_seeds is None else [explore_seeds[i] for i in idx]
-            conn.send((policy, [int(seeds[i]) for i in idx], ex, record))
+            pol = policy.for_rows(idx) if hasattr(policy, "for_rows") else policy  # a stacked policy: its rows' seeds
+            conn.send((pol, [int(seeds[i]) for i in idx], ex, record))
         parts = [self._recv(conn) for conn, _ in zip(self.conns, chunks)]
         return {key: np.concatenate([p[key] for p in parts]) for key in parts[0]}
 

@@ -144,6 +144,11 @@ class TrainConfig:
     # n_envs > 1, there are several cores and the algo has a deterministic actor; else inline).
     # Trajectories are identical in every mode.
     vector_env: str = "auto"
+    # Seeds trained together in this process (caher/stacked.py, docs/stacked.md): seeds seed .. seed+K-1,
+    # their networks stacked so one optimiser step updates all K; each keeps its own replay, normalisers,
+    # curiosity model, generators, run dir (run_dir/s<seed>, or run_dir with {seed} formatted) and MLflow
+    # run. 1 = one seed, as before. impl=core only.
+    seeds_per_process: int = 1
 
 
 @dataclass

@@ -135,7 +135,118 @@ def load_demos(cfg: Config, spec: EnvSpec) -> tuple[dict | None, dict]:
     return eps, ident
 
 
-class Trainer:
+class SeedRun:
+    """What one seed's run keeps and writes: its config ``cfg``, ``run_dir``, algorithm ``algo``, generator
+    ``rng``, ``progress``, MLflow run (``tracker``), checkpoint, policy file, status file and per-epoch
+    metrics. ``Trainer`` is one of them plus the envs and the loop; caher.stacked holds K of them in one
+    process. Attributes the methods read: ``cfg``, ``run_dir``, ``algo``, ``rng``, ``progress``,
+    ``device``, ``demo_ident``, ``tuner``."""
+
+    tracker_cls = Tracker
+
+    def _open(self, cfg: Config, env_id: str, resume: bool) -> None:
+        """The MLflow run (new, or the resumed run's own) and, on resume, the checkpoint's state."""
+        self.tracker = self.tracker_cls(cfg.mlflow.enabled, cfg.mlflow.tracking_uri, cfg.mlflow.experiment, spool_dir=self.run_dir)
+        run_id, self.pending = None, None
+        if resume:
+            run_id = self._restore()
+        self.tracker.start(run_id=run_id, run_name=cfg.mlflow.run_name or f"{cfg.algo}-{cfg.task.name}-s{cfg.seed}",
+                           tags={"algo": cfg.algo, "task": cfg.task.name, "env_id": env_id, "run_dir": str(self.run_dir),
+                                 **run_tags(cfg)})
+        if not resume:
+            self.tracker.log_params(OmegaConf.to_container(OmegaConf.structured(cfg), resolve=True, enum_to_str=True))
+            self.tracker.log_params({"env_id": env_id, "device_resolved": str(self.device), **self.demo_ident})
+        (self.run_dir / "config.yaml").write_text(OmegaConf.to_yaml(OmegaConf.structured(cfg)))
+        if resume:
+            self._log_pending()
+
+    # -- checkpoints ---------------------------------------------------------------------------
+    def _restore(self) -> str | None:
+        ck = self._load_checkpoint()
+        self.algo.load_state_dict(ck["algo"])
+        self.rng.bit_generator.state = ck["rng"]
+        torch.set_rng_state(ck["torch_rng"])
+        self.progress = Progress(**ck["progress"])
+        self.pending = ck.get("epoch_metrics")
+        log.info("resuming %s from epoch %d", self.run_dir, self.progress.epoch)
+        return ck.get("mlflow_run_id")
+
+    def _log_pending(self) -> None:
+        """A kill between an epoch's checkpoint and its metric log leaves that epoch unlogged: log
+        it from the checkpoint, once (the store is asked whether the step is there)."""
+        m, epoch = self.pending, self.progress.epoch
+        if not m or not self.tracker.enabled:
+            return
+        steps = {x.step for x in self.tracker.mlflow.tracking.MlflowClient().get_metric_history(self.tracker.run_id, "env_steps")}
+        if epoch not in steps:
+            self.tracker.log_metrics(m, step=epoch)
+
+    def _write_status(self, status: str, reason: str = "") -> None:
+        """``status.json`` beside the checkpoint: how far the run got, for sweeps to skip or resume it."""
+        st = {"status": status, "epoch": self.progress.epoch, "epochs": self.cfg.train.epochs,
+              "mlflow_run_id": self.tracker.run_id, **({"reason": reason} if reason else {})}
+        tmp = self.run_dir / "status.json.tmp"
+        tmp.write_text(json.dumps(st))
+        os.replace(tmp, self.run_dir / "status.json")
+
+    def _save(self, epoch_metrics: dict | None = None) -> None:
+        state = {
+            "epoch_metrics": epoch_metrics,
+            "format": "caher-ckpt-v1",
+            "algo": self.algo.state_dict(),
+            "rng": self.rng.bit_generator.state,
+            "torch_rng": torch.get_rng_state(),
+            "progress": vars(self.progress).copy(),
+            "mlflow_run_id": self.tracker.run_id,
+            "config": OmegaConf.to_yaml(OmegaConf.structured(self.cfg)),
+        }
+        checkpoint.save(self.run_dir / CKPT, state)
+        checkpoint.save(self.run_dir / POLICY, self.algo.policy_state())
+        self.tracker.log_artifact(self.run_dir / POLICY)
+
+    def epoch_metrics(self, ev: dict, train_success: list, upd: list, extra: dict, watch: "Stopwatch") -> dict:
+        p = self.progress
+        success = rate(ev["success"])
+        p.ema = ema_step(p.ema, success, self.cfg.train.ema_beta)
+        m = {
+            "eval/success_rate": success,
+            "eval/success_rate_ema": p.ema,
+            "eval/action_jitter": action_jitter(ev["action"]),
+            "eval/final_distance": float(np.mean(np.linalg.norm(ev["achieved_goal"][:, -1] - ev["desired_goal"][:, -1], axis=-1))),
+            "train/success_rate": rate(np.concatenate(train_success)),
+            "env_steps": p.env_steps,
+            "episodes": p.episodes,
+            "updates": getattr(getattr(self.algo, "agent", None), "updates", 0),
+            "time/collect_s": watch.total["collect"],
+            "time/update_s": watch.total["update"],
+            "time/eval_s": watch.total["eval"],
+            "time/refit_s": watch.total["refit"],
+        }
+        for key in {k for u in upd for k in u}:
+            m[f"train/{key}"] = float(np.mean([u[key] for u in upd if key in u]))
+        m.update(extra)
+        if self.tuner and self.tuner.cost:
+            m["torch_threads"] = min(self.tuner.cost, key=self.tuner.cost.__getitem__)
+        return m
+
+    def save_epoch(self, epoch: int, ev: dict, m: dict, watch: "Stopwatch") -> None:
+        """Eval states to the run dir and MLflow, then checkpoint (with the epoch's metrics, for a kill
+        before the metric log), the metric log, and the status file."""
+        with watch("log"):
+            np.savez_compressed(self.run_dir / "eval_last.npz", **{k: ev[k] for k in EVAL_ARRAYS})
+            # As an artifact too, so reports (Figures 14-15) read the store alone: eval/epoch_0001.npz, ...
+            self.tracker.log_artifact_as(self.run_dir / "eval_last.npz", f"eval/epoch_{epoch:04d}.npz")
+        m["time/log_s"] = watch.total["log"]  # the checkpoint write is not in it
+        m["wall_time_s"] = self.progress.wall_time_s
+        saved = epoch % self.cfg.train.checkpoint_every == 0 or epoch == self.cfg.train.epochs
+        if saved:
+            self._save(m)
+        self.tracker.log_metrics(m, step=epoch)
+        if saved:
+            self._write_status("RUNNING")
+
+
+class Trainer(SeedRun):
     def __init__(self, cfg: Config, run_dir: str | Path, resume: bool = False):
         self.cfg, self.run_dir = cfg, Path(run_dir)
         self.run_dir.mkdir(parents=True, exist_ok=True)
@@ -180,66 +291,6 @@ class Trainer:
         self.train_envs.close()
         if self.eval_envs is not self.train_envs:
             self.eval_envs.close()
-
-    def _open(self, cfg: Config, env_id: str, resume: bool) -> None:
-        """The MLflow run (new, or the resumed run's own) and, on resume, the checkpoint's state."""
-        self.tracker = Tracker(cfg.mlflow.enabled, cfg.mlflow.tracking_uri, cfg.mlflow.experiment, spool_dir=self.run_dir)
-        run_id, self.pending = None, None
-        if resume:
-            run_id = self._restore()
-        self.tracker.start(run_id=run_id, run_name=cfg.mlflow.run_name or f"{cfg.algo}-{cfg.task.name}-s{cfg.seed}",
-                           tags={"algo": cfg.algo, "task": cfg.task.name, "env_id": env_id, "run_dir": str(self.run_dir),
-                                 **run_tags(cfg)})
-        if not resume:
-            self.tracker.log_params(OmegaConf.to_container(OmegaConf.structured(cfg), resolve=True, enum_to_str=True))
-            self.tracker.log_params({"env_id": env_id, "device_resolved": str(self.device), **self.demo_ident})
-        (self.run_dir / "config.yaml").write_text(OmegaConf.to_yaml(OmegaConf.structured(cfg)))
-        if resume:
-            self._log_pending()
-
-    # -- checkpoints ---------------------------------------------------------------------------
-    def _restore(self) -> str | None:
-        ck = checkpoint.load(self.run_dir / CKPT)
-        self.algo.load_state_dict(ck["algo"])
-        self.rng.bit_generator.state = ck["rng"]
-        torch.set_rng_state(ck["torch_rng"])
-        self.progress = Progress(**ck["progress"])
-        self.pending = ck.get("epoch_metrics")
-        log.info("resuming %s from epoch %d", self.run_dir, self.progress.epoch)
-        return ck.get("mlflow_run_id")
-
-    def _log_pending(self) -> None:
-        """A kill between an epoch's checkpoint and its metric log leaves that epoch unlogged: log
-        it from the checkpoint, once (the store is asked whether the step is there)."""
-        m, epoch = self.pending, self.progress.epoch
-        if not m or not self.tracker.enabled:
-            return
-        steps = {x.step for x in self.tracker.mlflow.tracking.MlflowClient().get_metric_history(self.tracker.run_id, "env_steps")}
-        if epoch not in steps:
-            self.tracker.log_metrics(m, step=epoch)
-
-    def _write_status(self, status: str, reason: str = "") -> None:
-        """``status.json`` beside the checkpoint: how far the run got, for sweeps to skip or resume it."""
-        st = {"status": status, "epoch": self.progress.epoch, "epochs": self.cfg.train.epochs,
-              "mlflow_run_id": self.tracker.run_id, **({"reason": reason} if reason else {})}
-        tmp = self.run_dir / "status.json.tmp"
-        tmp.write_text(json.dumps(st))
-        os.replace(tmp, self.run_dir / "status.json")
-
-    def _save(self, epoch_metrics: dict | None = None) -> None:
-        state = {
-            "epoch_metrics": epoch_metrics,
-            "format": "caher-ckpt-v1",
-            "algo": self.algo.state_dict(),
-            "rng": self.rng.bit_generator.state,
-            "torch_rng": torch.get_rng_state(),
-            "progress": vars(self.progress).copy(),
-            "mlflow_run_id": self.tracker.run_id,
-            "config": OmegaConf.to_yaml(OmegaConf.structured(self.cfg)),
-        }
-        checkpoint.save(self.run_dir / CKPT, state)
-        checkpoint.save(self.run_dir / POLICY, self.algo.policy_state())
-        self.tracker.log_artifact(self.run_dir / POLICY)
 
     # -- the loop ------------------------------------------------------------------------------
     def collect(self, envs, seeds: list[int], first_episode: int | None = None, record: bool = False, pol=None) -> dict:
@@ -291,47 +342,6 @@ class Trainer:
                 self.tuner.record(threads, lap.seconds / t.updates_per_cycle)
             bar.update(k)
         return train_success, upd
-
-    def epoch_metrics(self, ev: dict, train_success: list, upd: list, extra: dict, watch: "Stopwatch") -> dict:
-        p = self.progress
-        success = rate(ev["success"])
-        p.ema = ema_step(p.ema, success, self.cfg.train.ema_beta)
-        m = {
-            "eval/success_rate": success,
-            "eval/success_rate_ema": p.ema,
-            "eval/action_jitter": action_jitter(ev["action"]),
-            "eval/final_distance": float(np.mean(np.linalg.norm(ev["achieved_goal"][:, -1] - ev["desired_goal"][:, -1], axis=-1))),
-            "train/success_rate": rate(np.concatenate(train_success)),
-            "env_steps": p.env_steps,
-            "episodes": p.episodes,
-            "updates": getattr(getattr(self.algo, "agent", None), "updates", 0),
-            "time/collect_s": watch.total["collect"],
-            "time/update_s": watch.total["update"],
-            "time/eval_s": watch.total["eval"],
-            "time/refit_s": watch.total["refit"],
-        }
-        for key in {k for u in upd for k in u}:
-            m[f"train/{key}"] = float(np.mean([u[key] for u in upd if key in u]))
-        m.update(extra)
-        if self.tuner and self.tuner.cost:
-            m["torch_threads"] = min(self.tuner.cost, key=self.tuner.cost.__getitem__)
-        return m
-
-    def save_epoch(self, epoch: int, ev: dict, m: dict, watch: "Stopwatch") -> None:
-        """Eval states to the run dir and MLflow, then checkpoint (with the epoch's metrics, for a kill
-        before the metric log), the metric log, and the status file."""
-        with watch("log"):
-            np.savez_compressed(self.run_dir / "eval_last.npz", **{k: ev[k] for k in EVAL_ARRAYS})
-            # As an artifact too, so reports (Figures 14-15) read the store alone: eval/epoch_0001.npz, ...
-            self.tracker.log_artifact_as(self.run_dir / "eval_last.npz", f"eval/epoch_{epoch:04d}.npz")
-        m["time/log_s"] = watch.total["log"]  # the checkpoint write is not in it
-        m["wall_time_s"] = self.progress.wall_time_s
-        saved = epoch % self.cfg.train.checkpoint_every == 0 or epoch == self.cfg.train.epochs
-        if saved:
-            self._save(m)
-        self.tracker.log_metrics(m, step=epoch)
-        if saved:
-            self._write_status("RUNNING")
 
     def run(self) -> dict:
         """Epochs of collect -> update -> refit -> evaluate -> log -> checkpoint, until ``train.epochs``
@@ -460,3 +470,13 @@ class StopSignal:
             signal.signal(sig, old)
         self._old = {}
         return False
+
+
+def make_trainer(cfg: Config, run_dir: str | Path, resume: bool = False):
+    """The trainer of ``cfg``: ``Trainer`` for one seed, ``caher.stacked.StackedTrainer`` for
+    ``train.seeds_per_process`` > 1 (or an invalid value, which it refuses in one line)."""
+    if cfg.train.seeds_per_process != 1:
+        from .stacked import StackedTrainer
+
+        return StackedTrainer(cfg, run_dir, resume)
+    return Trainer(cfg, run_dir, resume)

@@ -4,6 +4,7 @@ Examples::
 
     caher-train algo=td3_her task=push train.epochs=1 train.episodes_per_epoch=10
     caher-train resume=runs/td3_her-push-s0/2026-12-14_10-00-00   # continue a killed run
+    caher-train algo=td3_caher seed=0 train.seeds_per_process=3 run_dir=runs/cell/s{seed}   # seeds 0-2 in one process
 """
 
 from __future__ import annotations
@@ -39,8 +40,11 @@ def load_saved(path: Path) -> DictConfig:
 def resolve(cfg: DictConfig) -> tuple[Config, Path, bool]:
     """Turn the composed config into a typed ``Config``, its run dir, and whether it resumes."""
     if cfg.resume:
-        run_dir = Path(cfg.resume)
-        saved = run_dir / "config.yaml"
+        from caher.stacked import find_job, seed_dir
+
+        job = find_job(str(cfg.resume))  # a K-seed job (train.seeds_per_process > 1): its first seed's config
+        run_dir = Path(job["run_dir"]) if job else Path(cfg.resume)
+        saved = seed_dir(job["run_dir"], job["seeds"][0]) / "config.yaml" if job else run_dir / "config.yaml"
         if not saved.is_file():
             raise FileNotFoundError(f"resume={cfg.resume}: no config.yaml there; pass the run dir of an earlier caher-train run")
         base = load_saved(saved)
@@ -53,7 +57,10 @@ def resolve(cfg: DictConfig) -> tuple[Config, Path, bool]:
             if key in RESUMABLE:
                 OmegaConf.update(base, key, OmegaConf.select(cfg, key), merge=False)
         base.resume = str(run_dir)
-        base.run_dir = str(run_dir)
+        base.run_dir = job["run_dir"] if job else str(run_dir)
+        if job and OmegaConf.select(base, "train.seeds_per_process") != len(job["seeds"]):
+            raise ValueError(f"resume={cfg.resume}: {saved} is not the first seed of a {len(job['seeds'])}-seed job: "
+                             "pass the job's run dir")
         return OmegaConf.to_object(base), run_dir, True
     run_dir = Path(cfg.run_dir) if cfg.run_dir else Path(HydraConfig.get().runtime.output_dir)
     cfg.run_dir = str(run_dir)
@@ -64,15 +71,17 @@ def resolve(cfg: DictConfig) -> tuple[Config, Path, bool]:
 def app(cfg: DictConfig) -> float:
     from caher.checkpoint import CheckpointError
     from caher.tracking import TrackingError
-    from caher.trainer import Trainer
+    from caher.stacked import check_seeds_per_process
+    from caher.trainer import make_trainer
     from caher.validate import check_tracking, validate
 
     try:
         config, run_dir, resume = resolve(cfg)
         validate(config)
+        check_seeds_per_process(config)
         if config.mlflow.enabled:
             check_tracking(config.mlflow.tracking_uri)
-        trainer = Trainer(config, run_dir, resume=resume)
+        trainer = make_trainer(config, run_dir, resume=resume)
         metrics = trainer.run()
     except (FileNotFoundError, ValueError, CheckpointError, TrackingError) as e:
         # One clear line; Hydra would print a stack trace instead.

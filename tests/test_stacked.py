@@ -1,0 +1,258 @@
+"""K seeds in one process (train.seeds_per_process, caher/stacked.py): each seed as if run alone."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import mlflow
+import numpy as np
+import pytest
+import torch
+
+from caher import checkpoint, policy
+
+ROOT = Path(__file__).parents[1]
+VOLATILE = ("time/", "wall_time_s", "torch_threads")  # clocks and the measured thread choice
+TINY = ["task=push", "train.epochs=2", "train.episodes_per_epoch=2", "train.updates_per_cycle=5", "train.eval_episodes=2",
+        "train.progress=false", "train.torch_threads=1"]
+
+
+@pytest.fixture(scope="module")
+def demos(tmp_path_factory):
+    from caher.demos import generate, save
+
+    path = tmp_path_factory.mktemp("demos") / "push-6.npz"
+    eps, meta = generate("push", "high", 6, seed=11)
+    save(path, eps, meta)
+    return path
+
+
+def config(tmp_path, demos, *more, algo="td3_caher"):
+    from experiments.train import compose
+
+    extra = ["caher.fit_demos=true", "caher.max_fit_trajectories=8"] if algo == "td3_caher" else []
+    return compose([f"algo={algo}", f"demos.path={demos}", *TINY, *extra, f"mlflow.tracking_uri=sqlite:///{tmp_path}/mlruns.db",
+                    *more])
+
+
+def curves(history: list[dict]) -> list[dict]:
+    return [{k: v for k, v in m.items() if not k.startswith(VOLATILE)} for m in history]
+
+
+def run_job(tmp_path, demos, run_dir, *more, algo="td3_caher"):
+    from caher.stacked import StackedTrainer
+
+    cfg = config(tmp_path, demos, *more, algo=algo)
+    tr = StackedTrainer(cfg, run_dir)
+    tr.run()
+    return tr
+
+
+def run_alone(tmp_path, demos, run_dir, seed, *more, algo="td3_caher"):
+    from caher.trainer import Trainer
+
+    tr = Trainer(config(tmp_path, demos, f"seed={seed}", *more, algo=algo), run_dir)
+    tr.run()
+    return tr
+
+
+def actor_weights(run_dir):
+    return policy.load(run_dir)  # loads as a single-seed policy
+
+
+@pytest.mark.parametrize("algo", ["td3_caher", "ddpg_her"])
+def test_a_seed_of_a_k_seed_job_equals_that_seed_run_alone_bit_for_bit_at_fp32(tmp_path, demos, monkeypatch, algo):
+    """Each seed's curve, checkpointed networks and Adam moments in a K=2 job (seeds 3, 4) are those of the seed
+    run alone, exactly: the stacked baddbmm slices equal the single-seed addmm/Linear on this CPU, Adam and polyak
+    are elementwise, and each seed draws its batches, smoothing noise, env and exploration seeds from its own
+    generators. (Another BLAS could block the batched matmul differently; then this equality would need a
+    tolerance.)"""
+    monkeypatch.chdir(tmp_path)
+    job = run_job(tmp_path, demos, tmp_path / "job", "seed=3", "train.seeds_per_process=2", "train.vector_env=inline",
+                  algo=algo)
+    for j, seed in enumerate((3, 4)):
+        alone = run_alone(tmp_path, demos, tmp_path / f"alone{seed}", seed, "train.vector_env=inline", algo=algo)
+        got = curves([h[j] for h in job.history])
+        assert got == curves(alone.history), seed
+        assert got[-1]["train/critic_loss"] > 0 and len(got) == 2
+        a = checkpoint.load(tmp_path / f"alone{seed}" / "checkpoint.pt")["algo"]["agent"]
+        b = checkpoint.load(tmp_path / "job" / f"s{seed}" / "checkpoint.pt")["algo"]["agent"]
+        for net in ("actor", "critic", "actor_target", "critic_target"):
+            for key in a[net]:
+                assert torch.equal(a[net][key], b[net][key]), (seed, net, key)
+        for opt in ("actor_opt", "critic_opt"):
+            for i, st in a[opt]["state"].items():
+                for key in ("exp_avg", "exp_avg_sq", "step"):
+                    assert torch.equal(st[key], b[opt]["state"][i][key]), (seed, opt, i, key)
+        assert a["updates"] == b["updates"] == 2 * 5
+        assert torch.equal(a["gen"], b["gen"])
+
+
+def test_k3_job_gives_three_mlflow_runs_with_the_tags_params_and_metrics_of_single_seed_runs(tmp_path, demos, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    run_job(tmp_path, demos, tmp_path / "job", "train.seeds_per_process=3", "mlflow.experiment=job", "sweep.profile=quick")
+    run_alone(tmp_path, demos, tmp_path / "alone", 0, "mlflow.experiment=alone", "sweep.profile=quick")
+    mlflow.set_tracking_uri(f"sqlite:///{tmp_path}/mlruns.db")
+    job = mlflow.search_runs(experiment_names=["job"]).sort_values("tags.caher.seed").reset_index(drop=True)
+    alone = mlflow.search_runs(experiment_names=["alone"])
+    assert len(job) == 3 and list(job["status"]) == ["FINISHED"] * 3
+    assert list(job["tags.caher.seed"]) == ["0", "1", "2"] and list(job["params.seed"]) == ["0", "1", "2"]
+    assert list(job["tags.mlflow.runName"]) == [f"td3_caher-push-s{s}" for s in range(3)]
+    assert list(job["tags.run_dir"]) == [str(tmp_path / "job" / f"s{s}") for s in range(3)]
+    cols = lambda df, pre: {c for c in df.columns if c.startswith(pre)}  # noqa: E731
+    assert cols(job, "metrics.") == cols(alone, "metrics.") and "metrics.eval/success_rate" in cols(job, "metrics.")
+    assert cols(job, "params.") == cols(alone, "params.")
+    tags = {c for c in cols(alone, "tags.") if not c.startswith("tags.mlflow.log-model")}
+    assert tags <= cols(job, "tags.")
+    for col in [c for c in tags if c.startswith("tags.caher.") and c != "tags.caher.seed"] + ["tags.mlflow.user", "tags.algo"]:
+        assert set(job[col]) == {alone[col][0]}, col
+    for key in ("train.seeds_per_process",):  # the one param that says how it ran
+        assert list(job[f"params.{key}"]) == ["3"] * 3 and alone[f"params.{key}"][0] == "1"
+    client = mlflow.tracking.MlflowClient()
+    for rid in job["run_id"]:
+        assert sorted(m.step for m in client.get_metric_history(rid, "env_steps")) == [1, 2]
+        arts = {a.path for a in client.list_artifacts(rid)} | {a.path for a in client.list_artifacts(rid, "eval")}
+        assert {"policy.pt", "config.yaml", "eval_last.npz", "eval/epoch_0001.npz", "eval/epoch_0002.npz"} <= arts
+    for s in range(3):  # each seed dir holds a single-seed run's files
+        d = tmp_path / "job" / f"s{s}"
+        st = json.loads((d / "status.json").read_text())
+        assert st == {"status": "FINISHED", "epoch": 2, "epochs": 2, "mlflow_run_id": job["run_id"][s]}
+        assert {"config.yaml", "eval_last.npz", "policy.pt", "checkpoint.pt"} <= {p.name for p in d.iterdir()}
+        assert f"seed: {s}\n" in (d / "config.yaml").read_text()
+        obs = {"observation": np.zeros(25, np.float32), "desired_goal": np.zeros(3, np.float32)}
+        assert actor_weights(d).act(obs).shape == (4,)
+
+
+def test_each_seed_of_a_k_seed_job_is_reproducible_across_reruns(tmp_path, demos, monkeypatch):
+    """The same K=2 job twice (worker processes collecting, the default): every seed's curve and policy equal."""
+    monkeypatch.chdir(tmp_path)
+    a = run_job(tmp_path, demos, tmp_path / "a-{seed}", "train.seeds_per_process=2", "train.vector_env=process",
+                "mlflow.enabled=false")
+    b = run_job(tmp_path, demos, tmp_path / "b-{seed}", "train.seeds_per_process=2", "train.vector_env=process",
+                "mlflow.enabled=false")
+    assert [curves(h) for h in a.history] == [curves(h) for h in b.history]
+    assert curves([h[0] for h in a.history]) != curves([h[1] for h in a.history])  # the seeds differ
+    for s in (0, 1):
+        assert (tmp_path / f"a-{s}" / "status.json").is_file()  # {seed} formatted, no s<seed> subdir
+        pa, pb = (checkpoint.load(tmp_path / f"{x}-{s}" / "policy.pt", what="policy") for x in "ab")
+        assert all(torch.equal(pa["actor"][k], pb["actor"][k]) for k in pa["actor"])
+
+
+def test_stacked_collection_policy_gives_each_row_its_seeds_actions(tmp_path, demos, rng):
+    """One batched policy call for rows of K seeds in any order equals each seed's own NumpyPolicy on its rows,
+    exploration included (per-row generators), also when a worker gets only some rows (for_rows)."""
+    from caher.algos import OffPolicy
+    from caher.collect import NumpyPolicy
+    from caher.envs import EnvSpec, EpisodeBatch, reward_fn
+    from caher.stacked import SeedStack
+
+    eb = EpisodeBatch("FetchPush-v4", 3)
+    spec, rf = EnvSpec.of(eb.envs[0]), reward_fn(eb.envs[0])
+    algos = [OffPolicy(config(tmp_path, demos, f"seed={s}", "demos.count=0", "demos.path=null", algo="td3_her"), spec, rf,
+                       torch.device("cpu")) for s in range(3)]
+    for j, a in enumerate(algos):  # different statistics per seed
+        a.observe(eb.rollout(lambda o, ag, g: rng.uniform(-1, 1, (len(o), 4)), [10 * j, 10 * j + 1, 10 * j + 2]))
+    eb.close()
+    stack = SeedStack(algos)
+    owner = np.array([2, 0, 0, 1, 2, 2, 1])
+    obs, goal = rng.normal(size=(7, 25)).astype(np.float32) * 3, rng.normal(size=(7, 3)).astype(np.float32)
+    pol = stack.agent.collection_policy(owner)
+    single = [NumpyPolicy.from_agent(a.agent) for a in algos]
+    want = np.stack([single[o].deterministic(obs[i:i + 1], goal[i:i + 1])[0] for i, o in enumerate(owner)])
+    np.testing.assert_array_equal(pol.deterministic(obs, goal), want)
+    assert len({tuple(want[i]) for i in (1, 3, 4)}) == 3  # three seeds, three actors
+    sub = pol.for_rows([3, 4, 5])
+    np.testing.assert_array_equal(sub.deterministic(obs[3:6], goal[3:6]), want[3:6])
+    assert len(sub.weights[0][0]) == 2  # only the seeds of those rows travel to the worker
+    seeds = [[7, i, 7] for i in range(7)]
+    got = pol(obs, goal, [np.random.default_rng(s) for s in seeds])
+    exp = np.stack([single[o](obs[i:i + 1], goal[i:i + 1], [np.random.default_rng(seeds[i])])[0] for i, o in enumerate(owner)])
+    np.testing.assert_array_equal(got, exp)
+
+
+def test_bad_seeds_per_process_fails_in_one_line(tmp_path, demos):
+    from caher.stacked import check_seeds_per_process
+
+    with pytest.raises(ValueError, match="at least 1"):
+        check_seeds_per_process(config(tmp_path, demos, "train.seeds_per_process=0"))
+    with pytest.raises(ValueError, match="not supported by impl=ddpgfd.*use train.seeds_per_process=1"):
+        check_seeds_per_process(config(tmp_path, demos, "train.seeds_per_process=2", algo="ddpgfd"))
+    p = subprocess.run([sys.executable, "-m", "experiments.train", "algo=gail", "train.seeds_per_process=2", *TINY,
+                        f"hydra.run.dir={tmp_path}/g", f"mlflow.tracking_uri=sqlite:///{tmp_path}/mlruns.db"],
+                       cwd=tmp_path, capture_output=True, text=True, timeout=300, env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert p.returncode == 2 and "not supported by impl=gail" in p.stderr and "Traceback" not in p.stderr
+
+
+def test_seed_dirs_at_different_epochs_refuse_resume_in_one_line(tmp_path, demos, monkeypatch):
+    import shutil
+
+    monkeypatch.chdir(tmp_path)
+    run_job(tmp_path, demos, tmp_path / "job", "train.seeds_per_process=2", "train.epochs=1", "train.vector_env=inline",
+            "mlflow.enabled=false")
+    s1 = tmp_path / "job" / "s1"
+    keep = {p.name: p.read_bytes() for p in s1.iterdir() if p.is_file()}
+    run_alone(tmp_path, demos, tmp_path / "other", 1, "train.vector_env=inline", "mlflow.enabled=false")  # one epoch further
+    for name in ("checkpoint.pt", "checkpoint.pt.sha256"):
+        shutil.copy(tmp_path / "other" / name, s1 / name)
+    ck = checkpoint.load(s1 / "checkpoint.pt")
+    assert ck["progress"]["epoch"] == 2
+    p = subprocess.run([sys.executable, "-m", "experiments.train", f"resume={tmp_path / 'job'}", "train.epochs=3",
+                        f"hydra.run.dir={tmp_path}/h"], cwd=tmp_path, capture_output=True, text=True, timeout=300,
+                       env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert p.returncode == 2 and "Traceback" not in p.stderr, p.stderr[-2000:]
+    assert "different epochs (seed 0: epoch 1, seed 1: epoch 2)" in p.stderr
+    assert {q.name: q.read_bytes() for q in s1.iterdir() if q.is_file() and q.name not in keep} == {}
+
+
+def cli(tmp_path, *args):
+    return [sys.executable, "-m", "experiments.train", *args, f"mlflow.tracking_uri=sqlite:///{tmp_path}/mlruns.db"]
+
+
+def history(run_id):
+    client = mlflow.tracking.MlflowClient()
+    keys = [k for k in client.get_run(run_id).data.metrics if not k.startswith(VOLATILE)]
+    return {k: sorted((m.step, m.value) for m in client.get_metric_history(run_id, k)) for k in keys}
+
+
+def test_sigkill_mid_epoch_then_resume_of_a_k_seed_job_is_exact(tmp_path, demos):
+    """A K=2 job SIGKILLed in epoch 2 and resumed by its run dir logs every metric of every seed once, equal to
+    an uninterrupted job's; the seed dirs' files are single-seed files."""
+    args = ["algo=td3_caher", f"demos.path={demos}", "caher.fit_demos=true", "caher.max_fit_trajectories=8", "task=push",
+            "train.epochs=3", "train.episodes_per_epoch=4", "train.updates_per_cycle=5", "train.eval_episodes=2",
+            "train.progress=false", "train.torch_threads=1", "train.seeds_per_process=2", "seed=5"]
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    whole = subprocess.run(cli(tmp_path, *args, "mlflow.experiment=whole", f"run_dir={tmp_path}/whole",
+                               f"hydra.run.dir={tmp_path}/hw"), cwd=tmp_path, capture_output=True, text=True, timeout=600, env=env)
+    assert whole.returncode == 0, whole.stderr[-2000:]
+    job = tmp_path / "killed"
+    proc = subprocess.Popen(cli(tmp_path, *args, "mlflow.experiment=killed", f"hydra.run.dir={job}"), cwd=tmp_path,
+                            start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
+    status = [job / "s5" / "status.json", job / "s6" / "status.json"]
+    deadline = time.time() + 300
+    while time.time() < deadline and not all(s.is_file() and json.loads(s.read_text())["epoch"] >= 1 for s in status):
+        time.sleep(0.02)
+    time.sleep(0.5)  # into epoch 2
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    epochs = [json.loads(s.read_text())["epoch"] for s in status]
+    assert epochs[0] == epochs[1] < 3, "the job ended before the kill"
+    resumed = subprocess.run(cli(tmp_path, f"resume={job}", f"hydra.run.dir={tmp_path}/h"), cwd=tmp_path,
+                             capture_output=True, text=True, timeout=600, env=env)
+    assert resumed.returncode == 0, resumed.stderr[-2000:]
+    mlflow.set_tracking_uri(f"sqlite:///{tmp_path}/mlruns.db")
+    a = mlflow.search_runs(experiment_names=["whole"]).sort_values("tags.caher.seed").reset_index(drop=True)
+    b = mlflow.search_runs(experiment_names=["killed"]).sort_values("tags.caher.seed").reset_index(drop=True)
+    assert len(b) == 2 and list(b["status"]) == ["FINISHED"] * 2 and list(b["tags.caher.seed"]) == ["5", "6"]
+    for i in range(2):
+        ha, hb = history(a["run_id"][i]), history(b["run_id"][i])
+        assert set(ha) == set(hb) and {"eval/success_rate", "eval/final_distance", "train/critic_loss"} <= set(ha)
+        for key in ha:
+            assert [s for s, _ in hb[key]] == [1, 2, 3], (key, hb[key])  # each epoch once
+            assert hb[key] == ha[key], key  # bit for bit
+    assert history(a["run_id"][0]) != history(a["run_id"][1])
+    for s in (5, 6):
+        assert json.loads((job / f"s{s}" / "status.json").read_text())["status"] == "FINISHED"
