@@ -36,7 +36,7 @@ from .collect import ProcessEpisodeBatch, StackedNumpyPolicy, explore_seed, run_
 from .config import Config
 from .envs import TASKS, EnvSpec, EpisodeBatch, episode_batch, make_env, resolve_vector_mode, reward_fn
 from .networks import StackedActor, StackedCritics
-from .tracking import Tracker, TrackingError, _first_line, _retry, flatten
+from .tracking import Tracker
 from .trainer import (CKPT, Divergence, Progress, SeedRun, Stopwatch, StopSignal, ThreadTuner, eval_seed, guard_finite,
                       load_demos, train_seed)
 
@@ -338,59 +338,45 @@ class SeedStack:
 
 
 # -- MLflow: K runs open at once ---------------------------------------------------------------------------
-class SeedTracker(Tracker):
-    """One of K MLflow runs open at once in one process. MLflow's fluent API keeps one active run per
-    process (``mlflow.start_run`` refuses a second), so starting, params and ending go through the client
-    by run id here; metrics, tags and artifacts already do (``Tracker._send``). The run gets the tags a
-    fluent start gives it (``mlflow.tracking.context.registry.resolve_tags``: user, source, git)."""
+class _OwnRun:
+    """The three fluent MLflow calls ``Tracker`` makes (``start_run``, ``log_params``, ``end_run``), made by the
+    client on the tracker's own run; everything else is the ``mlflow`` module's."""
 
-    def start(self, run_id: str | None = None, run_name: str | None = None, tags: dict | None = None) -> str | None:
-        if not self.enabled:
-            return None
-        from mlflow.tracking.context.registry import resolve_tags
+    def __init__(self, mlflow, tracker: Tracker):
+        self._mlflow, self._tracker = mlflow, tracker
 
-        try:
-            if run_id:
-                _retry(self.client.update_run, run_id, status="RUNNING")
-            else:
-                run_id = _retry(self.client.create_run, self.experiment_id, tags=resolve_tags(tags or {}),
-                                run_name=run_name).info.run_id
-        except Exception as e:
-            raise TrackingError(f"cannot {'resume' if run_id else 'start'} the MLflow run in {self.uri!r} "
-                                f"({_first_line(e)}): fix mlflow.tracking_uri or use mlflow.enabled=false") from None
-        self.run_id = run_id
-        if self.spool is not None and self.spool.pending():
-            self._flush()
-        return self.run_id
+    def __getattr__(self, name):
+        return getattr(self._mlflow, name)
+
+    def start_run(self, run_id: str | None = None, experiment_id: str | None = None, run_name: str | None = None,
+                  tags: dict | None = None):
+        client = self._tracker.client
+        if run_id:
+            client.update_run(run_id, status="RUNNING")
+            return client.get_run(run_id)
+        from mlflow.tracking.context.registry import resolve_tags  # the tags a fluent start adds: user, source, git
+
+        return client.create_run(experiment_id, tags=resolve_tags(tags or {}), run_name=run_name)
 
     def log_params(self, params: dict) -> None:
-        if not self.enabled:
-            return
         from mlflow.entities import Param
 
-        existing = _retry(self.client.get_run, self.run_id).data.params
-        items = [(k, v[:6000]) for k, v in flatten(params).items() if k not in existing]
-        for i in range(0, len(items), 90):
-            _retry(self.client.log_batch, self.run_id, params=[Param(k, v) for k, v in items[i:i + 90]], synchronous=True)
+        self._tracker.client.log_batch(self._tracker.run_id, params=[Param(k, str(v)) for k, v in params.items()],
+                                       synchronous=True)
 
-    def end(self, status: str = "FINISHED") -> None:
-        if not (self.enabled and self.run_id):
-            return
-        if self.spool is not None:
-            self._flush()
-        try:
-            _retry(self.client.set_terminated, self.run_id, status)
-        except Exception as e:
-            if self.spool is None:
-                raise
-            log.warning("MLflow store %s did not take the end of run %s (%s): it stays RUNNING there; "
-                        "caher-train resume=<run dir> sends what waits in %s and sets its status",
-                        self.uri, self.run_id, _first_line(e), self.spool.dir)
-            return
-        left = len(self.spool.pending()) if self.spool is not None else 0
-        if left:
-            log.warning("%d MLflow records of run %s still wait in %s: caher-train resume=<run dir> sends them",
-                        left, self.run_id, self.spool.dir)
+    def end_run(self, status: str = "FINISHED") -> None:
+        self._tracker.client.set_terminated(self._tracker.run_id, status)
+
+
+class SeedTracker(Tracker):
+    """One of K MLflow runs open at once in one process. MLflow's fluent API keeps one active run per
+    process (``mlflow.start_run`` refuses a second), so this tracker's starts, params and ends go through
+    the client by run id (``_OwnRun``); all else is ``Tracker``'s."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        if self.enabled:
+            self.mlflow = _OwnRun(self.mlflow, self)
 
 
 class Seat(SeedRun):
