@@ -256,3 +256,34 @@ def test_sigkill_mid_epoch_then_resume_of_a_k_seed_job_is_exact(tmp_path, demos)
     assert history(a["run_id"][0]) != history(a["run_id"][1])
     for s in (5, 6):
         assert json.loads((job / f"s{s}" / "status.json").read_text())["status"] == "FINISHED"
+
+
+def test_bf16_cast_once_per_step_matches_autocast_and_differs_from_fp32(tmp_path, demos, rng):
+    """agent.precision=bf16 in a stacked job casts each hidden weight to bfloat16 once per step instead of at each
+    use (autocast). Both round the same float32 weights to the same bfloat16 values and run the same bfloat16
+    matmuls, so after 30 updates of 2 seeds their networks are equal bit for bit here; fp32's are 1e-2 away."""
+    from caher.algos import OffPolicy
+    from caher.envs import EnvSpec, EpisodeBatch, reward_fn
+    from caher.stacked import SeedStack
+
+    eb = EpisodeBatch("FetchPush-v4", 4)
+    spec, rf = EnvSpec.of(eb.envs[0]), reward_fn(eb.envs[0])
+    eps = [eb.rollout(lambda o, ag, g: rng.uniform(-1, 1, (len(o), 4)), list(range(4 * j, 4 * j + 4))) for j in range(2)]
+    eb.close()
+    torch.set_num_threads(1)
+
+    def trained(precision, mode):
+        algos = [OffPolicy(config(tmp_path, demos, f"seed={s}", "demos.count=0", "demos.path=null", f"agent.precision={precision}",
+                                  algo="td3_her"), spec, rf, torch.device("cpu")) for s in range(2)]
+        for a, e in zip(algos, eps):
+            a.observe(e)
+        stack = SeedStack(algos, bf16_mode=mode)
+        for _ in range(3):
+            stack.train(10)
+        stack.agent.push()
+        return [torch.cat([p.flatten() for p in a.agent.actor.parameters()]) for a in algos]
+
+    cast, auto, fp32 = trained("bf16", "cast"), trained("bf16", "autocast"), trained("fp32", "cast")
+    for c, a, f in zip(cast, auto, fp32):
+        assert torch.equal(c, a)
+        assert (c - f).abs().max() > 1e-3
