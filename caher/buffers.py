@@ -118,11 +118,14 @@ def parse_ratio(ratio: str) -> Fraction:
     """``"d:a"`` -> the demo share d/(d+a) of each batch. ``"1:0"`` is demos only."""
     try:
         d, a = (int(x) for x in str(ratio).split(":"))
-        if d < 0 or a < 0 or d + a == 0:
-            raise ValueError
     except ValueError:
-        raise ValueError(f"demos.ratio={ratio!r} is not of the form 'demo:agent' with non-negative integers, "
+        raise ValueError(f"demos.ratio={ratio!r} is not of the form 'demo:agent' with whole numbers, "
                          "e.g. demos.ratio=1:1") from None
+    if d < 0 or a < 0:
+        raise ValueError(f"demos.ratio={ratio!r} has a negative part: use non-negative parts, e.g. demos.ratio=1:1")
+    if d + a == 0:
+        raise ValueError(f"demos.ratio={ratio!r} gives a batch no rows: at least one part must be positive, "
+                         "e.g. demos.ratio=1:1 (or 0:1 for agent data only)")
     return Fraction(d, d + a)
 
 

@@ -161,6 +161,34 @@ def _store_lock(uri: str):
             os.close(fd)  # closing the descriptor releases the lock
 
 
+def redact(uri: str) -> str:
+    """``uri`` as it may be printed or logged: a password in it replaced by ``***``
+    (``postgresql://caher:***@127.0.0.1:5433/optuna``)."""
+    from urllib.parse import urlsplit, urlunsplit
+
+    try:
+        u = urlsplit(str(uri))
+        if u.password is None:
+            return str(uri)
+        host = u.netloc.rsplit("@", 1)[1]
+        return urlunsplit(u._replace(netloc=f"{u.username}:***@{host}"))
+    except ValueError:
+        return str(uri)
+
+
+STEP_METRIC = "env_steps"  # a metric every epoch logs (caher.trainer.Trainer.epoch_metrics)
+
+
+def safe_artifact_path(name: str) -> str:
+    """``name`` if it is a relative path that stays inside the run's artifact folder, else ``ValueError``
+    (an absolute name or a ``..`` part would write outside it)."""
+    p = Path(str(name))
+    if p.is_absolute() or ".." in p.parts or str(name).startswith("~"):
+        raise ValueError(f"artifact name {name!r} leaves the run's artifact folder: use a relative path "
+                         "without '..' (e.g. eval/epoch_0001.npz)")
+    return str(name)
+
+
 def sqlite_path(uri: str) -> Path | None:
     """The database file of an ``sqlite:///`` URI (relative to the working directory, as MLflow reads it)."""
     return Path(uri[len("sqlite:///"):]) if uri.startswith("sqlite:///") and ":memory:" not in uri else None
@@ -275,6 +303,7 @@ class Tracker:
     def __init__(self, enabled: bool, tracking_uri: str, experiment: str, spool_dir: str | Path | None = None):
         self.enabled = enabled
         self.run_id: str | None = None
+        self.logged_steps: set[int] = set()  # steps of a resumed run that the store has (see start)
         self.uri = tracking_uri
         self.spool = Spool(Path(spool_dir) / SPOOL) if enabled and spool_dir is not None else None
         self._down = False  # an outage already warned about
@@ -295,7 +324,7 @@ class Tracker:
             if exp is None:
                 raise RuntimeError(f"experiment {experiment!r} not found after creating it")
         except Exception as e:
-            raise TrackingError(f"cannot open MLflow store {tracking_uri!r} ({_first_line(e)}): "
+            raise TrackingError(f"cannot open MLflow store {redact(tracking_uri)!r} ({_first_line(e)}): "
                                 "fix mlflow.tracking_uri or use mlflow.enabled=false") from None
         # New runs start in this experiment by id, not in "the active one" (mlflow.set_experiment is not
         # called: when two processes create an experiment at once, the loser's set_experiment returns without
@@ -312,9 +341,14 @@ class Tracker:
             else:
                 run = _retry(self.mlflow.start_run, experiment_id=self.experiment_id, run_name=run_name, tags=tags)
         except Exception as e:
-            raise TrackingError(f"cannot {'resume' if run_id else 'start'} the MLflow run in {self.uri!r} "
+            raise TrackingError(f"cannot {'resume' if run_id else 'start'} the MLflow run in {redact(self.uri)!r} "
                                 f"({_first_line(e)}): fix mlflow.tracking_uri or use mlflow.enabled=false") from None
         self.run_id = run.info.run_id
+        if run_id:
+            # Epochs this run has logged already: a run resumed from an older checkpoint than its last
+            # (the latest was cut off; caher.checkpoint falls back to the one before) redoes them, and
+            # each epoch's metrics are logged once (the redone values are the same: resume is exact).
+            self.logged_steps = {m.step for m in _retry(self.client.get_metric_history, self.run_id, STEP_METRIC)}
         if self.spool is not None and self.spool.pending():
             self._flush()  # what an earlier process of this run could not send
         return self.run_id
@@ -331,16 +365,22 @@ class Tracker:
 
     # -- records that may wait in the spool -----------------------------------------------------
     def log_metrics(self, metrics: dict[str, float], step: int) -> None:
+        if self.enabled and int(step) in self.logged_steps:
+            log.info("epoch %d is in MLflow run %s already: not logged again", step, self.run_id)
+            return
         if self.enabled:
             self._deliver({"kind": "metrics", "run_id": self.run_id, "step": int(step), "ts": int(time.time() * 1000),
                            "metrics": {k: float(v) for k, v in metrics.items()}})
 
     def log_artifact(self, path: str | Path, artifact_path: str | None = None) -> None:
+        if artifact_path is not None:
+            safe_artifact_path(artifact_path)
         if self.enabled:
             self._deliver({"kind": "artifact", "run_id": self.run_id, "artifact_path": artifact_path}, src=Path(path))
 
     def log_artifact_as(self, path: str | Path, name: str) -> None:
         """Log ``path`` under the artifact path ``name`` (its directory part and a new file name)."""
+        safe_artifact_path(name)
         if not self.enabled:
             return
         import tempfile
@@ -371,7 +411,7 @@ class Tracker:
                 raise
             log.warning("MLflow store %s did not take the end of run %s (%s): it stays RUNNING there; "
                         "caher-train resume=<run dir> sends what waits in %s and sets its status",
-                        self.uri, self.run_id, _first_line(e), self.spool.dir)
+                        redact(self.uri), self.run_id, _first_line(e), self.spool.dir)
             return
         left = len(self.spool.pending()) if self.spool is not None else 0
         if left:
@@ -386,7 +426,7 @@ class Tracker:
             self.client.log_batch(run_id, metrics=[Metric(k, v, rec["ts"], rec["step"]) for k, v in rec["metrics"].items()],
                                   synchronous=True)
         elif kind == "artifact":
-            local = src if src is not None else self.spool.dir / rec["file"]
+            local = src if src is not None else self.spool.dir / safe_artifact_path(rec["file"])
             self.client.log_artifact(run_id, str(local), rec["artifact_path"])
         elif kind == "tags":
             self.client.log_batch(run_id, tags=[RunTag(k, v) for k, v in rec["tags"].items()], synchronous=True)
@@ -439,17 +479,17 @@ class Tracker:
                     self._outage(e)
                     return False
                 log.error("MLflow store %s refused a queued %s record for good (%s): set aside in %s",
-                          self.uri, rec["kind"], _first_line(e), self.spool.dir / "rejected.jsonl")
+                          redact(self.uri), rec["kind"], _first_line(e), self.spool.dir / "rejected.jsonl")
                 self.spool.reject(rec, e)
                 continue
             self.spool.mark(rec["seq"])
         self.spool.clear()
-        log.warning("MLflow store %s answers again: sent the %d queued records", self.uri, len(pending))
+        log.warning("MLflow store %s answers again: sent the %d queued records", redact(self.uri), len(pending))
         self._down = False
         return True
 
     def _outage(self, e: BaseException) -> None:
         if not self._down:
             log.warning("MLflow store %s does not take records (%s): training goes on; they wait in %s and are "
-                        "sent when it answers again (or when the run is resumed)", self.uri, _first_line(e), self.spool.dir)
+                        "sent when it answers again (or when the run is resumed)", redact(self.uri), _first_line(e), self.spool.dir)
         self._down = True

@@ -20,6 +20,7 @@ from urllib.parse import urlsplit
 
 from .buffers import parse_ratio
 from .config import Config, Learner
+from .tracking import redact
 
 
 def _num(x) -> bool:
@@ -80,7 +81,7 @@ def check_tracking(uri: str, timeout: float = 5.0, tries: int = 3) -> None:
                 if silent and attempt < tries:
                     continue
                 within = f" within {tries} x {timeout:g} s" if silent else ""
-                raise ValueError(f"mlflow.tracking_uri={uri} does not answer{within} ({why}): {fix}") from None
+                raise ValueError(f"mlflow.tracking_uri={redact(uri)} does not answer{within} ({why}): {fix}") from None
     elif u.scheme == "sqlite" and uri.startswith("sqlite:///") and ":memory:" not in uri:
         parent = Path(uri[len("sqlite:///"):]).parent
         if not parent.is_dir():

@@ -44,6 +44,8 @@ import urllib.error
 import urllib.request
 from pathlib import Path
 
+from caher.tracking import redact
+
 LOOPBACK = ("127.0.0.1", "localhost", "::1")
 SUPERUSER = "caher"
 
@@ -267,9 +269,11 @@ def start_mlflow(p: Paths, port: int, pg_port: int, host: str = "127.0.0.1", aut
     p.artifacts.mkdir(parents=True, exist_ok=True)
     exe = Path(sys.executable).with_name("mlflow")
     cmd = [str(exe)] if exe.is_file() else [sys.executable, "-m", "mlflow"]
-    cmd += ["server", "--backend-store-uri", pg_url(SUPERUSER, password, "127.0.0.1", pg_port, "mlflow"),
-            "--artifacts-destination", str(p.artifacts), "--host", host, "--port", str(port), "--workers", "1"]
-    env = {**os.environ, "MLFLOW_SERVER_ENABLE_JOB_EXECUTION": "false"}
+    cmd += ["server", "--artifacts-destination", str(p.artifacts), "--host", host, "--port", str(port), "--workers", "1"]
+    # The database URI holds the password: by environment (mlflow server's MLFLOW_BACKEND_STORE_URI), not on the
+    # command line, which any user of the machine can read (ps).
+    env = {**os.environ, "MLFLOW_SERVER_ENABLE_JOB_EXECUTION": "false",
+           "MLFLOW_BACKEND_STORE_URI": pg_url(SUPERUSER, password, "127.0.0.1", pg_port, "mlflow")}
     use_auth = auth == "basic" or (auth == "auto" and host not in LOOPBACK)
     if use_auth:
         try:
@@ -397,7 +401,8 @@ def main(argv: list[str] | None = None) -> None:
             print(f"MLflow tracking server on {info['tracking_uri']} (PostgreSQL on {o.pg_host}:{o.pg_port}, "
                   f"state {o.dir}/, logs {o.dir}/mlflow.log and {o.dir}/pg/postgres.log)")
             print(f"  runs:   caher-train mlflow.tracking_uri={info['tracking_uri']} ...")
-            print(f"  tuning: caher-tune storage={info['optuna_storage']} tracking_uri={info['tracking_uri']} ...")
+            print(f"  tuning: caher-tune storage={redact(info['optuna_storage'])} tracking_uri={info['tracking_uri']} ... "
+                  f"(*** = the password in {o.dir}/password; the whole URL is in {o.dir}/server.json)")
             if info["auth"] == "basic":
                 print(f"  auth:   MLFLOW_TRACKING_USERNAME=admin MLFLOW_TRACKING_PASSWORD=$(cat {o.dir}/admin_password)")
             print("  stop:   make mlflow-server-stop")

@@ -173,18 +173,21 @@ def classify(r: Run, data_dir: str | None = None) -> None:
         r.state, r.why = "restart", st.get("reason", "failed")
     elif st.get("status") == "FINISHED" and r.done_epochs >= r.epochs:
         r.state = "finished"
-    elif (r.run_dir / "checkpoint.pt").is_file():
+    elif resumable(r.run_dir):
         r.state = "resume"
     else:
         r.state = "start"
 
 
 # -- running -----------------------------------------------------------------------------------
-def command(r: Run, profile: str, threads: int, tracking_uri: str, data_dir: str | None, demo_path: str | None) -> list[str]:
+def command(r: Run, profile: str, threads: int, tracking_uri: str, data_dir: str | None, demo_path: str | None,
+            fresh: bool = False, resume: bool = False) -> list[str]:
+    """The ``caher-train`` command of a run: resuming it (its state is ``resume``, or ``resume=True``) or
+    starting it (``fresh=True`` whatever its state)."""
     base = [sys.executable, "-m", "experiments.train"]
     common = ["train.progress=false", f"train.torch_threads={threads}", "hydra.output_subdir=null",
               f"hydra.run.dir={r.run_dir}"]
-    if r.state == "resume":
+    if resume or (r.state == "resume" and not fresh):
         return [*base, f"resume={r.run_dir}", f"train.epochs={r.epochs}", *common]
     ov = [*r.overrides, f"seed={r.seed}", f"mlflow.tracking_uri={tracking_uri}", f"mlflow.experiment=caher-{profile}",
           f"sweep.experiments={_quote(','.join(r.experiments))}", f"sweep.profile={profile}", f"run_dir={r.run_dir}"]
@@ -202,6 +205,69 @@ def execute(cmd: list[str], log_path: str) -> dict:
     with open(log_path, "a") as log:
         rc = subprocess.run(cmd, stdout=log, stderr=subprocess.STDOUT, cwd=ROOT).returncode
     return {"start": t0, "end": time.time(), "rc": rc}
+
+
+def resumable(run_dir: Path) -> bool:
+    """A checkpoint to resume from: the latest, or the one kept before it (caher.checkpoint.prev_path),
+    which caher-train falls back to when the latest is cut off or corrupt."""
+    from caher.checkpoint import prev_path
+
+    ck = run_dir / "checkpoint.pt"
+    return ck.is_file() or prev_path(ck).is_file()
+
+
+class TrainJob:
+    """One run as a submitit job that survives preemption (submitit docs, "Checkpointing"): on the
+    scheduler's preemption or timeout signal submitit calls :meth:`checkpoint`, which stops the training
+    process at its next safe point (SIGTERM: the trainer saves nothing new and its last epoch's
+    checkpoint stands) and hands submitit this job again to requeue; the requeued job resumes the run
+    from its checkpoint into the same MLflow run (``resume_cmd``), or starts it anew if it was stopped
+    before its first checkpoint."""
+
+    def __init__(self, start_cmd: list[str], resume_cmd: list[str], run_dir: str, log_path: str):
+        self.start_cmd, self.resume_cmd, self.run_dir, self.log_path = start_cmd, resume_cmd, run_dir, log_path
+        self.requeues = 0
+        self._proc = None
+
+    def command(self) -> list[str]:
+        d = Path(self.run_dir)
+        if resumable(d):
+            return self.resume_cmd
+        if d.exists():
+            shutil.rmtree(d)  # stopped before its first checkpoint: nothing to resume
+        return self.start_cmd
+
+    def __call__(self) -> dict:
+        Path(self.log_path).parent.mkdir(parents=True, exist_ok=True)
+        t0 = time.time()
+        with open(self.log_path, "a") as log:
+            self._proc = subprocess.Popen(self.command(), stdout=log, stderr=subprocess.STDOUT, cwd=ROOT)
+            rc = self._proc.wait()
+        return {"start": t0, "end": time.time(), "rc": rc, "requeues": self.requeues}
+
+    def checkpoint(self, *args, **kwargs):
+        import signal
+
+        import submitit
+
+        proc, self._proc = self._proc, None
+        if proc is not None:
+            # This runs in submitit's signal handler, which interrupted __call__'s proc.wait(); that call
+            # holds the Popen's wait lock, so the child is reaped here with os.waitpid, not proc.wait/poll.
+            try:
+                proc.send_signal(signal.SIGTERM)  # caher-train stops at the next cycle boundary (PREEMPTED)
+                deadline = time.time() + 600
+                while os.waitpid(proc.pid, os.WNOHANG)[0] == 0:
+                    if time.time() > deadline:
+                        os.kill(proc.pid, signal.SIGKILL)
+                        deadline = float("inf")
+                    time.sleep(0.2)
+            except (ChildProcessError, ProcessLookupError):
+                pass  # already ended and reaped
+        with open(self.log_path, "a") as log:
+            log.write(f"caher-sweep: preempted; requeued ({self.requeues + 1}), resumes from the last checkpoint\n")
+        self.requeues += 1
+        return submitit.helpers.DelayedSubmission(self)
 
 
 def smoke_demo_path(data_dir: str, task: str, quality: str, cap: int) -> Path:
@@ -248,13 +314,13 @@ def init_store(tracking_uri: str, experiment: str) -> None:
     logging.getLogger("alembic").setLevel(logging.WARNING)
     import mlflow
 
-    from caher.tracking import open_experiment
+    from caher.tracking import open_experiment, redact
 
     mlflow.set_tracking_uri(tracking_uri)
     try:
         open_experiment(mlflow.tracking.MlflowClient(tracking_uri), experiment, tracking_uri)
     except Exception as e:
-        raise SweepError(f"cannot open MLflow store {tracking_uri!r} ({str(e).splitlines()[0]}): fix tracking_uri=") from None
+        raise SweepError(f"cannot open MLflow store {redact(tracking_uri)!r} ({str(e).splitlines()[0]}): fix tracking_uri=") from None
 
 
 def estimate_s(runs: list[Run], profile: dict, jobs: int) -> float:
@@ -323,13 +389,18 @@ def launch(todo: list[Run], profile_name: str, jobs: int, launcher: str, trackin
         if launcher == "slurm":
             ex = submitit.AutoExecutor(folder=folder, cluster="slurm")
             s = slurm or {}
+            # slurm_signal_delay_s: the preemption/timeout signal comes early enough for a cycle to end
             ex.update_parameters(timeout_min=int(s.get("time_min", 720)), cpus_per_task=threads,
-                                 slurm_partition=s.get("partition"), slurm_array_parallelism=jobs)
+                                 slurm_partition=s.get("partition"), slurm_array_parallelism=jobs,
+                                 slurm_signal_delay_s=300)
         else:
             ex = submitit.AutoExecutor(folder=folder, cluster="local")
             ex.update_parameters(timeout_min=60)
         with ex.batch():
-            handles = [(r, ex.submit(execute, cmd, str(log_dir / _log_name(r)))) for r, cmd in cmds]
+            handles = [(r, ex.submit(TrainJob(command(r, profile_name, threads, tracking_uri, data_dir, demo_paths.get(r.key), fresh=True),
+                                              command(r, profile_name, threads, tracking_uri, data_dir, demo_paths.get(r.key), resume=True),
+                                              str(r.run_dir), str(log_dir / _log_name(r)))))
+                       for r, _ in cmds]
         for r, h in handles:
             try:
                 res = h.result()

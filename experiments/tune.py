@@ -16,6 +16,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from caher.tracking import redact
+
 OPTIONS = {"trials": "10", "storage": "sqlite:///optuna.db", "study": None, "algo": "td3_caher", "task": "push",
            "last": "2", "seed": "0", "runs_dir": "runs/tune", "tracking_uri": "sqlite:///mlruns.db"}
 # The defaults of a short run, for a trial's score to arrive in minutes (overridable).
@@ -72,7 +74,7 @@ def tune(argv: list[str]):
         storage = RDBStorage(o["storage"], heartbeat_interval=30, grace_period=90,
                              failed_trial_callback=RetryFailedTrialCallback(max_retry=1))
     except Exception as e:
-        raise TuneError(f"cannot open the study storage {o['storage']!r} ({str(e).splitlines()[0]}): fix storage=") from None
+        raise TuneError(f"cannot open the study storage {redact(o['storage'])!r} ({str(e).splitlines()[0]}): fix storage=") from None
     study = optuna.create_study(study_name=name, storage=storage, direction="maximize", load_if_exists=True,
                                 sampler=optuna.samplers.TPESampler(seed=int(o["seed"])))
 
@@ -91,7 +93,7 @@ def tune(argv: list[str]):
     done = sum(t.state == optuna.trial.TrialState.COMPLETE for t in study.trials)
     if done < n:
         study.optimize(objective, n_trials=n - done)
-    print(f"caher-tune: study {name} in {o['storage']}: {len(study.trials)} trials; best {study.best_value:.3f} with {study.best_params}")
+    print(f"caher-tune: study {name} in {redact(o['storage'])}: {len(study.trials)} trials; best {study.best_value:.3f} with {study.best_params}")
     return study
 
 

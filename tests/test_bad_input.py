@@ -33,8 +33,8 @@ def assert_refused(p, needle):
 
 BAD = [
     ("demos.ratio=a:b", "demos.ratio='a:b'"),
-    ("demos.ratio=0:0", "demos.ratio='0:0'"),
-    ("demos.ratio=-1:1", "demos.ratio='-1:1'"),
+    ("demos.ratio=0:0", "demos.ratio='0:0' gives a batch no rows: at least one part must be positive"),
+    ("demos.ratio=-1:1", "demos.ratio='-1:1' has a negative part"),
     ("demos.count=-5", "use demos.count=0 for no demos"),
     ("train.epochs=0", "train.epochs=0 must be at least 1"),
     ("train.episodes_per_epoch=-2", "train.episodes_per_epoch=-2 must be at least 1"),

@@ -74,3 +74,27 @@ def test_sigkill_mid_epoch_then_resume_equals_an_uninterrupted_run(tmp_path, dem
     for key in ha:
         assert [s for s, _ in hb[key]] == [1, 2, 3], (key, hb[key])  # each epoch once
         assert hb[key] == ha[key], key  # bit for bit
+
+
+def test_the_same_config_and_seed_give_the_same_curve_whatever_the_threads_and_collection_mode(tmp_path, demos):
+    """Determinism on CPU: every logged metric of td3_caher (curiosity, subsampled fits) is bit for bit the
+    same with 1 or 2 torch threads (or the thread tuner's choice) and with episodes collected inline, in
+    worker processes or in gymnasium's vector envs. (Another mujoco version, CUDA or bf16 change the
+    numbers: README, "Determinism".)"""
+    ways = {"1 thread, inline": ["train.torch_threads=1", "train.vector_env=inline"],
+            "2 threads, worker processes": ["train.torch_threads=2", "train.vector_env=process"],
+            "tuned threads, sync vector env": ["train.torch_threads=0", "train.vector_env=sync"]}
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    for i, (name, ov) in enumerate(ways.items()):
+        base = [a for a in command(tmp_path, "td3_caher", demos, tmp_path / f"w{i}", f"way{i}")
+                if not a.startswith("train.torch_threads=")]
+        cmd = [*base, *ov]
+        p = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=600, env=env)
+        assert p.returncode == 0, (name, p.stderr[-2000:])
+    mlflow.set_tracking_uri(f"sqlite:///{tmp_path}/mlruns.db")
+    hist = [history(mlflow.search_runs(experiment_names=[f"way{i}"])["run_id"][0]) for i in range(len(ways))]
+    assert {"eval/success_rate", "eval/final_distance", "train/critic_loss", "train/actor_loss"} <= set(hist[0])
+    for name, h in zip(list(ways)[1:], hist[1:]):
+        assert set(h) == set(hist[0]), name
+        for key in hist[0]:
+            assert h[key] == hist[0][key], (name, key)

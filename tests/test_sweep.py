@@ -134,7 +134,7 @@ def test_cells_shared_by_table1_and_table2_are_planned_once(tmp_path, capsys):
 
 @pytest.mark.parametrize("args, needle", [
     (["tabel1", "profile=smoke"], "unknown experiment 'tabel1': use one of demos, lambda, ratio, table1, table2, all"),
-    (["table1", "profile=fast"], "unknown profile 'fast': use one of paper, quick, smoke"),
+    (["table1", "profile=fast"], "unknown profile 'fast': use one of curves, paper, quick, smoke"),
     (["table1", "profile=smoke", "launcher=ray"], "unknown launcher 'ray': use one of local, slurm, submitit_local"),
     (["table1", "profil=smoke"], "unknown option 'profil=smoke'"),
 ])
@@ -143,3 +143,55 @@ def test_bad_input_is_one_line_listing_the_valid_choices(tmp_path, args, needle)
     assert p.returncode == 2
     assert p.stderr.strip().splitlines() == [f"caher-sweep: error: {p.stderr.split('error: ', 1)[1].strip()}"]
     assert needle in p.stderr and "Traceback" not in p.stderr
+
+
+def test_submitit_local_preemption_requeues_the_job_and_it_resumes_into_the_same_run(tmp_path, monkeypatch):
+    """The scheduler's preemption signal (USR2, which SLURM sends to the job's tasks) reaches the job's task
+    under submitit's local executor; TrainJob.checkpoint stops the run at a safe point and requeues it, the
+    local controller starts the task again, and it resumes the run from its checkpoint into the same MLflow
+    run, each epoch logged once. (LocalJob._interrupt signals the controller, which does not forward USR2 in
+    submitit 1.5, so the test signals the task itself.)"""
+    import submitit
+
+    d = defs(tmp_path, epochs=4, seeds=(0,))
+    (d / "tiny.yaml").write_text(yaml.safe_dump({"methods": ["td3_her"], "tasks": ["reach"], "axes": {}}))
+    monkeypatch.setattr(sweep, "HERE", d)
+    uri = f"sqlite:///{tmp_path}/mlruns.db"
+    (r,) = sweep.plan_runs(["tiny"], "tiny", tmp_path / "runs", str(tmp_path / "data"))
+    sweep.init_store(uri, "caher-tiny")
+    log = tmp_path / "run.log"
+    job = sweep.TrainJob(sweep.command(r, "tiny", 1, uri, str(tmp_path / "data"), None, fresh=True),
+                         sweep.command(r, "tiny", 1, uri, str(tmp_path / "data"), None, resume=True),
+                         str(r.run_dir), str(log))
+    ex = submitit.AutoExecutor(folder=tmp_path / "submitit", cluster="local")
+    ex.update_parameters(timeout_min=15)
+    handle = ex.submit(job)
+    status = r.run_dir / "status.json"
+    deadline = time.time() + 300
+    while time.time() < deadline and not (status.is_file() and json.loads(status.read_text())["epoch"] >= 1):
+        time.sleep(0.2)
+    first = json.loads(status.read_text())
+    assert first["epoch"] < 4, "the run ended before the preemption: make it longer"
+    tasks = [int(q.name) for q in Path("/proc").iterdir() if q.name.isdigit() and _cmdline(q).endswith(
+        f"submitit.core._submit {tmp_path / 'submitit'}")]
+    assert len(tasks) == 1, tasks
+    os.kill(tasks[0], signal.SIGUSR2)  # the preemption signal, to the job's task as SLURM sends it
+    res = handle.result()
+    assert res["rc"] == 0 and res["requeues"] == 1, (res, log.read_text()[-2000:])
+    text = log.read_text()
+    assert "preempted; requeued (1)" in text and "resuming" in text
+    st = json.loads(status.read_text())
+    assert st["status"] == "FINISHED" and st["epoch"] == 4 and st["mlflow_run_id"] == first["mlflow_run_id"]
+    df = store_runs(tmp_path)
+    assert len(df) == 1 and df["status"][0] == "FINISHED" and df["tags.caher.stopped_by"][0] == "SIGTERM"
+    client = mlflow.tracking.MlflowClient()
+    for key in ("env_steps", "eval/success_rate", "train/critic_loss"):
+        steps = [m.step for m in client.get_metric_history(df["run_id"][0], key)]
+        assert sorted(steps) == [1, 2, 3, 4], (key, steps)
+
+
+def _cmdline(proc_dir: Path) -> str:
+    try:
+        return (proc_dir / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace").strip()
+    except OSError:
+        return ""

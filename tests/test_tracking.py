@@ -41,3 +41,42 @@ def test_sweep_creates_the_experiment_with_the_same_root(tmp_path, monkeypatch):
 def test_other_stores_keep_the_servers_default():
     assert artifact_root("http://127.0.0.1:5000") is None
     assert artifact_root("postgresql://u@localhost/db") is None
+
+
+def test_a_resumed_run_logs_each_epoch_once(tmp_path, monkeypatch):
+    """Resumed from the checkpoint before its last (caher.checkpoint's fallback), a run redoes an epoch it
+    logged already: the store keeps one value per epoch."""
+    monkeypatch.chdir(tmp_path)
+    uri = f"sqlite:///{tmp_path}/mlruns.db"
+    tr = Tracker(True, uri, "once")
+    run_id = tr.start(run_name="r")
+    for epoch in (1, 2):
+        tr.log_metrics({"env_steps": 100 * epoch, "eval/success_rate": 0.1 * epoch}, step=epoch)
+    tr.end("KILLED")
+    again = Tracker(True, uri, "once")
+    assert again.start(run_id=run_id) == run_id and again.logged_steps == {1, 2}
+    again.log_metrics({"env_steps": 200, "eval/success_rate": 0.2}, step=2)  # redone epoch 2
+    again.log_metrics({"env_steps": 300, "eval/success_rate": 0.3}, step=3)
+    again.end()
+    for key in ("env_steps", "eval/success_rate"):
+        steps = sorted(m.step for m in again.client.get_metric_history(run_id, key))
+        assert steps == [1, 2, 3], (key, steps)
+
+
+def test_artifact_names_cannot_leave_the_artifact_folder(tmp_path, monkeypatch):
+    import pytest
+
+    monkeypatch.chdir(tmp_path)
+    tr = Tracker(True, f"sqlite:///{tmp_path}/mlruns.db", "names")
+    tr.start(run_name="r")
+    f = tmp_path / "x.npz"
+    f.write_text("x")
+    for bad in ("../../x.npz", "/tmp/x.npz", "eval/../../x.npz"):
+        with pytest.raises(ValueError, match="leaves the run's artifact folder"):
+            tr.log_artifact_as(f, bad)
+    with pytest.raises(ValueError, match="leaves the run's artifact folder"):
+        tr.log_artifact(f, "../up")
+    tr.log_artifact_as(f, "eval/epoch_0001.npz")  # a plain name is fine
+    tr.end()
+    assert len(list((tmp_path / "mlruns").rglob("epoch_0001.npz"))) == 1
+    assert not (tmp_path / "x.npz.copy").exists() and len(list(tmp_path.parent.glob("x.npz"))) == 0
