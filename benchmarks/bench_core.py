@@ -7,8 +7,12 @@
 (c) Stable-Baselines3 TD3 + HerReplayBuffer on the same env, nets, batch and update-to-data ratio
     (needs ``pip install -e .[bench]``; skipped otherwise);
 (d) our end-to-end epoch (100 episodes, the default updates per cycle) wall time and its split,
-    per collection mode and precision.
-Each fast path of (b) is also switched off alone. Ends with one line of ratios per precision. Options: ``--quick`` for a short smoke run, ``--threads N``.
+    per collection mode and precision;
+(e) seeds stacked in one process (``train.seeds_per_process=K``, benchmarks/bench_seeds.py): seed-updates/s
+    for K = 1, 2, 4, 8 at fp32 and bf16 (cast once per step; and bf16 under autocast), against one seed per
+    process, and one standard epoch of a ``SWEEP_K``-seed ``SWEEP_PRECISION`` job (the sweeps' default).
+Each fast path of (b) is also switched off alone. Ends with one line of ratios per precision and one for
+stacked seeds. Options: ``--quick`` for a short smoke run, ``--threads N``, ``--ks``, ``--no-seeds``.
 """
 
 from __future__ import annotations
@@ -30,6 +34,9 @@ from caher.config import TaskConfig, TrainConfig  # noqa: E402
 from caher.envs import make_env  # noqa: E402
 
 B, H, OBS, G, A = 256, 256, 25, 3, 4
+# The sweeps' default way to run a cell's seeds on this machine kind (docs/stacked.md): K seeds per
+# process at this precision; (e) times a standard epoch of such a job.
+SWEEP_K, SWEEP_PRECISION = 4, "bf16"
 CHUNK = TrainConfig().updates_per_cycle  # updates per ``train`` call, as in a training cycle
 # our default update-to-data ratio: a cycle's updates over its env steps
 UTD = Fraction(CHUNK, TrainConfig().n_envs * TaskConfig().max_episode_steps).limit_denominator(50)
@@ -233,6 +240,8 @@ def main() -> None:
     ap.add_argument("--threads", type=int, nargs="+", default=[1, 2], help="torch thread counts to compare")
     ap.add_argument("--precision", nargs="+", default=["fp32", "bf16"], help="agent.precision values to compare")
     ap.add_argument("--epochs-only", action="store_true", help="only (d), the end-to-end epochs")
+    ap.add_argument("--ks", type=int, nargs="+", default=[1, 2, 4, 8], help="(e): seeds per process to time")
+    ap.add_argument("--no-seeds", action="store_true", help="skip (e), stacked seeds")
     a = ap.parse_args()
     q = a.quick
     import mujoco
@@ -291,6 +300,43 @@ def main() -> None:
             ratios = [f"ours/SB3 updates/s {(1e3 / ours_ms) / sb3_ups:.2f}"] + (
                 [f"ours/SB3 epoch time {ep / sb3_epoch:.2f}"] if ep else []) + ratios
         print(f"ratios, ours {prec} vs SB3 fp32 (best thread count for each side): " + ", ".join(ratios))
+    if not a.no_seeds:
+        seeds_section(a, q, sb3_res if have_sb3 else None, eps)
+
+
+def seeds_section(a, q: bool, sb3_res: dict | None, eps: int) -> None:
+    """(e): the seeds column (seed-updates/s per K and precision, per thread count), a standard epoch of the
+    sweeps' default K-seed job, and the ratio line against one seed per process and SB3."""
+    from bench_seeds import seed_update_ms, stacked_epoch, table
+
+    variants = [v for v in ("fp32", "bf16", "bf16 autocast") if v.split()[0] in a.precision]
+    ms: dict = {}
+    for th in a.threads:
+        got = seed_update_ms(a.ks, variants, th, 200 if q else 1000)
+        print(f"(e) seeds    {th} torch thread(s), seed-updates/s (ms per seed-update) by seeds per process K:")
+        print("\n".join("             " + row for row in table(got, a.ks, variants)), flush=True)
+        ms.update({(v, k, th): x for (v, k), x in got.items()})
+    m = stacked_epoch(SWEEP_K, SWEEP_PRECISION, eps)
+    split = {k.split("/")[1]: m[k] for k in m if k.startswith("time/")}
+    per_seed = m["epoch_wall_s"] / SWEEP_K
+    print(f"(e) epoch    {eps} episodes per seed, K={SWEEP_K} {SWEEP_PRECISION} job, process envs, auto threads: "
+          f"{m['epoch_wall_s']:.1f}s = {per_seed:.1f}s per seed  " + "  ".join(f"{k} {v:.1f}s" for k, v in split.items()))
+    parts = []
+    for prec in variants[:2]:
+        best = min(((v, k, th) for (v, k, th) in ms if v == prec), key=ms.__getitem__)
+        one = min(x for (v, k, th), x in ms.items() if v == f"one seed {prec}")
+        ups = 1e3 / ms[best]
+        part = f"{prec} best K={best[1]} ({best[2]} thr) {ups:.1f} seed-updates/s = {one / ms[best]:.2f}x one seed per process"
+        if prec != "fp32":
+            fp32_one = min(x for (v, k, th), x in ms.items() if v == "one seed fp32")
+            part += f" at {prec} ({fp32_one / ms[best]:.2f}x at fp32)"
+        if sb3_res:
+            part += f", {ups / max(r[0] for r in sb3_res.values()):.2f}x SB3"
+        parts.append(part)
+    if sb3_res:
+        sb3_epoch = eps * 50 / max(r[1] for r in sb3_res.values())
+        parts.append(f"epoch per seed (K={SWEEP_K} {SWEEP_PRECISION}) {per_seed:.1f}s = {per_seed / sb3_epoch:.2f}x SB3's {sb3_epoch:.1f}s")
+    print("ratios, stacked seeds: " + "; ".join(parts))
 
 
 if __name__ == "__main__":

@@ -1,0 +1,150 @@
+"""Seeds stacked in one process (``train.seeds_per_process=K``, caher/stacked.py): cost per seed-update and
+per seed-epoch against one seed per process.
+
+    python benchmarks/bench_seeds.py                        # K = 1 2 4 8, fp32 / bf16 / bf16 autocast, 1 and 2 threads
+    python benchmarks/bench_seeds.py --quick --ks 1 2       # a smoke run
+    python benchmarks/bench_seeds.py --epoch 4 bf16         # also one standard epoch of a K=4 bf16 job
+
+(a) ms per seed-update: ``SeedStack.train`` of K seeds (td3_her, each seed's replay filled with the same 40
+    random-action FetchPush-v4 episodes, as bench_core's "ours"), a cycle of ``train.updates_per_cycle``
+    updates timed as the trainer calls it, divided by K; "one seed" is ``OffPolicy.train`` of one seed in
+    its own process (today's path, K = 1 unstacked). bf16 = the stacked default (hidden weights cast to
+    bfloat16 once per step, target copies refreshed after each polyak step); "bf16 autocast" = the hidden
+    layers under autocast as the single-seed networks (each weight cast at each use). All variants are
+    timed round-robin in slices (median), so that the machine's drift hits them alike.
+(b) one standard epoch (100 episodes, the default updates per cycle, 10 eval episodes) of a K-seed job
+    with worker-process collection and automatic threads: wall time, and that divided by K.
+bench_core.py (``make bench``) prints both as its seeds column and ratio line.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from caher.config import TrainConfig  # noqa: E402
+
+CHUNK = TrainConfig().updates_per_cycle
+VARIANTS = {"fp32": ("fp32", "cast"), "bf16": ("bf16", "cast"), "bf16 autocast": ("bf16", "autocast")}
+_EPISODES: list = []
+
+
+def _episodes():
+    from caher.envs import EpisodeBatch
+
+    b = EpisodeBatch("FetchPush-v4", 10)
+    if not _EPISODES:
+        rng = np.random.default_rng(0)
+        for k in range(4):
+            _EPISODES.append(b.rollout(lambda o, ag, g: rng.uniform(-1, 1, (len(o), 4)), list(range(k * 10, k * 10 + 10))))
+    return b
+
+
+def _algos(k: int, precision: str):
+    from caher.algos import OffPolicy
+    from caher.config import Config
+    from caher.envs import EnvSpec, reward_fn
+
+    b = _episodes()
+    spec, rf = EnvSpec.of(b.envs[0]), reward_fn(b.envs[0])
+    b.close()
+    out = []
+    for s in range(k):
+        cfg = Config(algo="td3_her", seed=s)
+        cfg.agent.precision = precision
+        a = OffPolicy(cfg, spec, rf, torch.device("cpu"))
+        for ep in _EPISODES:
+            a.observe(ep)
+        out.append(a)
+    return out
+
+
+def build(k: int, variant: str):
+    """A warmed-up ``SeedStack`` of ``k`` seeds (``variant`` a key of VARIANTS), or ``OffPolicy`` for "one seed"."""
+    from caher.stacked import SeedStack
+
+    if variant.startswith("one seed"):
+        algo = _algos(1, "bf16" if "bf16" in variant else "fp32")[0]
+    else:
+        precision, mode = VARIANTS[variant]
+        algo = SeedStack(_algos(k, precision), bf16_mode=mode)
+    algo.train(CHUNK)
+    return algo
+
+
+def seed_update_ms(ks, variants, threads: int, n: int, rounds: int = 5) -> dict:
+    """{(variant, K): median ms per seed-update} at ``threads`` torch threads; "one seed fp32"/"one seed bf16"
+    are the unstacked single-seed update (K = 1)."""
+    torch.set_num_threads(threads)
+    algos = {("one seed " + p, 1): build(1, "one seed " + p) for p in dict.fromkeys(VARIANTS[v][0] for v in variants)}
+    algos.update({(v, k): build(k, v) for v in variants for k in ks})
+    times: dict = {key: [] for key in algos}
+    for _ in range(rounds):
+        for (v, k), algo in algos.items():
+            per = max(1, n // rounds // CHUNK // k)  # about n seed-updates per variant
+            t = time.perf_counter()
+            for _ in range(per):
+                algo.train(CHUNK)
+            times[v, k].append((time.perf_counter() - t) / (per * CHUNK * k) * 1e3)
+    return {key: float(np.median(v)) for key, v in times.items()}
+
+
+def stacked_epoch(k: int, precision: str, episodes: int = 100) -> dict:
+    """One epoch of a K-seed td3_her job (worker processes, automatic threads); its metrics and wall time."""
+    from caher.config import Config
+    from caher.stacked import StackedTrainer
+
+    cfg = Config(algo="td3_her")
+    cfg.train.epochs, cfg.train.episodes_per_epoch, cfg.train.seeds_per_process = 1, episodes, k
+    cfg.train.progress, cfg.mlflow.enabled = False, True
+    cfg.agent.precision = precision
+    d = tempfile.mkdtemp(prefix="caher-bench-seeds-")
+    cfg.mlflow.tracking_uri = f"sqlite:///{d}/mlruns.db"
+    tr = StackedTrainer(cfg, d)
+    t = time.perf_counter()
+    m = tr.run()
+    m["epoch_wall_s"] = time.perf_counter() - t
+    return m
+
+
+def table(ms: dict, ks, variants) -> list[str]:
+    rows = [f"{'K':>3}  " + "  ".join(f"{v:>22}" for v in variants)]
+    for k in ks:
+        rows.append(f"{k:>3}  " + "  ".join(f"{1e3 / ms[v, k]:8.1f}/s ({ms[v, k]:5.2f} ms)" for v in variants))
+    one = [key for key in ms if key[0].startswith("one seed")]
+    rows.append("one seed per process (unstacked, today's path): " + ", ".join(
+        f"{v[len('one seed '):]} {1e3 / ms[v, 1]:.1f}/s ({ms[v, 1]:.2f} ms)" for v, _ in one))
+    return rows
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--ks", type=int, nargs="+", default=[1, 2, 4, 8])
+    ap.add_argument("--threads", type=int, nargs="+", default=[1, 2])
+    ap.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
+    ap.add_argument("--epoch", nargs=2, metavar=("K", "PRECISION"), help="also one standard epoch of a K-seed job")
+    a = ap.parse_args()
+    n = 200 if a.quick else 2000
+    for th in a.threads:
+        ms = seed_update_ms(a.ks, a.variants, th, n)
+        print(f"--- {th} torch thread(s): seed-updates/s (ms per seed-update)")
+        print("\n".join(table(ms, a.ks, a.variants)), flush=True)
+    if a.epoch:
+        k, prec = int(a.epoch[0]), a.epoch[1]
+        m = stacked_epoch(k, prec, 10 if a.quick else 100)
+        split = {key.split("/")[1]: m[key] for key in m if key.startswith("time/")}
+        print(f"epoch of a K={k} {prec} job: {m['epoch_wall_s']:.1f}s, {m['epoch_wall_s'] / k:.1f}s per seed  "
+              + "  ".join(f"{key} {v:.1f}s" for key, v in split.items()))
+
+
+if __name__ == "__main__":
+    main()
