@@ -190,9 +190,10 @@ class StackedCritics(nn.Module):
                 h = torch.relu(torch.baddbmm(bias, h, w))
         # The (256 -> 1) output layer seed by seed, one baddbmm of its n critics as Critics.forward does: BLAS
         # takes other kernels for matrix-vector products of another batch count, and they round differently.
+        # (split, not slices: its backward joins the K gradients in one tensor instead of K zero-filled ones)
         w, bias = self.layers[-1].pair()
-        h, n = h.float(), self.n
-        q = [torch.baddbmm(bias[j * n:(j + 1) * n], h[j * n:(j + 1) * n], w[j * n:(j + 1) * n]) for j in range(k)]
+        n = self.n
+        q = [torch.baddbmm(*t) for t in zip(bias.split(n), h.float().split(n), w.split(n))]
         return torch.cat(q).view(k, n, b)
 
     def first(self, t: torch.Tensor) -> torch.Tensor:
@@ -213,5 +214,4 @@ class StackedCritics(nn.Module):
         # The (256 -> 1) output layer one seed at a time, by addmm as Critics.q1 does: BLAS takes another
         # kernel for a matrix-vector product than for a batched one, and rounds differently.
         w, b = (self.first(t) for t in self.layers[-1].pair())
-        h = h.float()
-        return torch.stack([torch.addmm(b[j], h[j], w[j]) for j in range(self.k)]).squeeze(-1)
+        return torch.stack([torch.addmm(*t) for t in zip(b.unbind(), h.float().unbind(), w.unbind())]).squeeze(-1)

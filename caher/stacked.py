@@ -249,7 +249,7 @@ class StackedAgent:
             self.critic.requires_grad_(False)  # frozen: backward computes action gradients only
             q1_hidden = self._hidden(self.critic.q1_hidden(), grad=False)
             q_pi = self.critic.q1(x, pi, q1_hidden)
-            la = torch.stack([actor_loss(q_pi[k], pi[k], self.action_l2) for k in range(self.k)])
+            la = torch.stack([actor_loss(q, p, self.action_l2) for q, p in zip(q_pi.unbind(), pi.unbind())])
             d = b.get("is_demo")
             if self.bc_weight and d is not None and bool(d.any()):
                 la_bc = self._bc(x, act, pi, q_pi, d, q1_hidden)
