@@ -432,8 +432,8 @@ class StackedTrainer:
             self.seats.append(seat)
         self.stack = SeedStack([seat.algo for seat in self.seats], bf16_mode)
         self.vector_mode = resolve_vector_mode(t.vector_env, self.k * self.n_envs)
-        n_eval = max(1, min(t.eval_episodes, 10))
-        n = self.k * max(self.n_envs, n_eval)
+        # K * n_envs envs (at least one evaluation chunk's 10): evaluation's K * eval_episodes go in chunks
+        n = max(self.k * self.n_envs, min(t.eval_episodes, 10))
         if self.vector_mode == "process":
             self.envs = ProcessEpisodeBatch(env_id, n, cfg.task.max_episode_steps)
         elif self.vector_mode == "inline":

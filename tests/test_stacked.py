@@ -72,10 +72,13 @@ def test_a_seed_of_a_k_seed_job_equals_that_seed_run_alone_bit_for_bit_at_fp32(t
     generators. (Another BLAS could block the batched matmul differently; then this equality would need a
     tolerance.)"""
     monkeypatch.chdir(tmp_path)
+    # 3 eval episodes per seed: the job's 6 go through its 4 envs in two chunks
     job = run_job(tmp_path, demos, tmp_path / "job", "seed=3", "train.seeds_per_process=2", "train.vector_env=inline",
-                  algo=algo)
+                  "train.eval_episodes=3", algo=algo)
+    assert job.envs.n == 4
     for j, seed in enumerate((3, 4)):
-        alone = run_alone(tmp_path, demos, tmp_path / f"alone{seed}", seed, "train.vector_env=inline", algo=algo)
+        alone = run_alone(tmp_path, demos, tmp_path / f"alone{seed}", seed, "train.vector_env=inline", "train.eval_episodes=3",
+                          algo=algo)
         got = curves([h[j] for h in job.history])
         assert got == curves(alone.history), seed
         assert got[-1]["train/critic_loss"] > 0 and len(got) == 2
