@@ -64,7 +64,7 @@ def actor_weights(run_dir):
     return policy.load(run_dir)  # loads as a single-seed policy
 
 
-@pytest.mark.parametrize("algo", ["td3_caher", "ddpg_her"])
+@pytest.mark.parametrize("algo", ["td3_caher", "td3_caher_bc", "ddpg_her"])
 def test_a_seed_of_a_k_seed_job_equals_that_seed_run_alone_bit_for_bit_at_fp32(tmp_path, demos, monkeypatch, algo):
     """Each seed's curve, checkpointed networks and Adam moments in a K=2 job (seeds 3, 4) are those of the seed
     run alone, exactly: the stacked baddbmm slices equal the single-seed addmm/Linear on this CPU, Adam and polyak
