@@ -3,6 +3,7 @@
     caher-report build --profile quick [--tracking-uri URI] [--out reports/out/quick]
     caher-report build --from runs.csv [--profile quick]      # Figures 14-15 need the store: skipped
     caher-report export --profile quick -o runs.csv
+    caher-report curves --from runs.csv --algo td3_caher        # per-seed success per epoch, markdown
 """
 
 from __future__ import annotations
@@ -40,6 +41,10 @@ def parser() -> argparse.ArgumentParser:
     b.add_argument("--episode", type=int, default=0, help="evaluation episode drawn in Figures 14-15 (default 0)")
     e = sub.add_parser("export", parents=[store], help="write the tidy per-(run, epoch) table as CSV")
     e.add_argument("-o", "--output", required=True, help="CSV path")
+    c = sub.add_parser("curves", parents=[store], help="every run's success per epoch, a markdown row per seed")
+    c.add_argument("--from", dest="from_csv", metavar="CSV", help="a tidy CSV (caher-report export) instead of a store")
+    c.add_argument("--algo", help="only this algo")
+    c.add_argument("--threshold", type=float, default=0.9, help="first epoch at or above it (default %(default)s)")
     r = sub.add_parser("readme", help="regenerate the README's results section from a committed results folder")
     r.add_argument("--results", required=True, help="a results folder, e.g. reports/results/quick")
     r.add_argument("--readme", default="README.md", help="the file to update (default %(default)s)")
@@ -105,6 +110,22 @@ def _export(args) -> None:
     print(f"{df['run_id'].nunique()} finished runs, {len(df)} (run, epoch) rows -> {args.output} (skipped: {skipped})")
 
 
+def _curves(args) -> None:
+    from .tables import seed_curves_md
+
+    if args.from_csv:
+        df = read_csv(args.from_csv)
+    elif args.profile:
+        df, _ = gather(args.profile, _uri(args))
+    else:
+        raise ReportError("curves needs --profile or --from CSV")
+    if args.algo:
+        df = df[df["algo"] == args.algo]
+    if df.empty:
+        raise ReportError(f"no finished runs{' of ' + args.algo if args.algo else ''} there")
+    print(seed_curves_md(df, args.threshold))
+
+
 def _readme(args) -> None:
     from .readme import splice
 
@@ -119,7 +140,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     warnings.filterwarnings("ignore", category=FutureWarning)
     try:
-        {"build": _build, "export": _export, "readme": _readme}[args.cmd](args)
+        {"build": _build, "export": _export, "curves": _curves, "readme": _readme}[args.cmd](args)
     except ReportError as e:
         print(f"caher-report: error: {e}", file=sys.stderr)
         return 2

@@ -399,3 +399,25 @@ def lambda_claims(jitter: dict, cfg: StatsConfig) -> list[Claim]:
 def _final_mean(x: np.ndarray, window: int) -> np.ndarray:
     """Seed mean of the last ``window`` epochs' mean of (B, seeds, epochs) raw curves."""
     return x[..., -window:].mean(axis=(-2, -1))
+
+
+def seed_curves_md(df: pd.DataFrame, threshold: float = 0.9) -> str:
+    """Every run's raw eval success per epoch, a row per (cell, seed), then the mean and the sample standard
+    deviation over the cell's seeds per epoch, and the first epoch at or above ``threshold``: the long form of
+    a learning curve, for notes that compare two sets of runs seed by seed."""
+    out = []
+    for cell, rows in df.sort_values(["cell", "seed", "epoch"]).groupby("cell", sort=True):
+        wide = rows.pivot_table(index="seed", columns="epoch", values="success", aggfunc="first")
+        epochs = list(wide.columns)
+        out += [f"`{cell}`", "", "| seed | " + " ".join(f"e{e}" for e in epochs) + f" | first ≥ {threshold} |",
+                "|---|---|---|"]
+        for seed, r in wide.iterrows():
+            hit = next((e for e in epochs if r[e] >= threshold), None)
+            out.append(f"| {seed} | " + " ".join("-" if pd.isna(r[e]) else f"{r[e]:.2f}" for e in epochs)
+                       + f" | {'epoch ' + str(hit) if hit else 'not reached'} |")
+        mean, sd = wide.mean(), wide.std(ddof=1)
+        out.append("| mean | " + " ".join(f"{mean[e]:.2f}" for e in epochs) + " | |")
+        if len(wide) > 1:
+            out.append("| sd | " + " ".join(f"{sd[e]:.2f}" for e in epochs) + " | |")
+        out.append("")
+    return "\n".join(out)

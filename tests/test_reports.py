@@ -217,3 +217,17 @@ def test_readme_without_markers_is_one_line_error(built, tmp_path, capsys):
     readme.write_text("# no markers\n")
     assert main(["readme", "--results", str(built), "--readme", str(readme)]) == 2
     assert "markers" in capsys.readouterr().err and readme.read_text() == "# no markers\n"
+
+
+def test_seed_curves_table_lists_each_seed_its_mean_sd_and_first_epoch_over_the_threshold():
+    import pandas as pd
+
+    from reports.tables import seed_curves_md
+
+    rows = [{"cell": "td3_caher/push/high/n2000/r1:1/l1", "seed": s, "epoch": e, "success": v}
+            for s, curve in ((0, (0.2, 0.9, 1.0)), (1, (0.4, 0.5, 0.6))) for e, v in enumerate(curve, 1)]
+    md = seed_curves_md(pd.DataFrame(rows), threshold=0.9).splitlines()
+    assert "| 0 | 0.20 0.90 1.00 | epoch 2 |" in md
+    assert "| 1 | 0.40 0.50 0.60 | not reached |" in md
+    assert "| mean | 0.30 0.70 0.80 | |" in md
+    assert "| sd | 0.14 0.28 0.28 | |" in md  # sample sd of (0.2, 0.4), (0.9, 0.5), (1.0, 0.6)
