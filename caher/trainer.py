@@ -161,6 +161,9 @@ class SeedRun:
             self._log_pending()
 
     # -- checkpoints ---------------------------------------------------------------------------
+    def _load_checkpoint(self) -> dict:
+        return checkpoint.load(self.run_dir / CKPT)
+
     def _restore(self) -> str | None:
         ck = self._load_checkpoint()
         self.algo.load_state_dict(ck["algo"])
