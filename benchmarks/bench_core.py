@@ -326,7 +326,8 @@ def seeds_section(a, q: bool, sb3_res: dict | None, eps: int) -> None:
         best = min(((v, k, th) for (v, k, th) in ms if v == prec), key=ms.__getitem__)
         one = min(x for (v, k, th), x in ms.items() if v == f"one seed {prec}")
         ups = 1e3 / ms[best]
-        part = f"{prec} best K={best[1]} ({best[2]} thr) {ups:.1f} seed-updates/s = {one / ms[best]:.2f}x one seed per process"
+        part = f"{prec} best K={best[1]} ({best[2]} thr) {ups:.1f} seed-updates/s = {one / ms[best]:.2f}x one seed per " \
+               "process"
         if prec != "fp32":
             fp32_one = min(x for (v, k, th), x in ms.items() if v == "one seed fp32")
             part += f" at {prec} ({fp32_one / ms[best]:.2f}x at fp32)"
@@ -335,7 +336,8 @@ def seeds_section(a, q: bool, sb3_res: dict | None, eps: int) -> None:
         parts.append(part)
     if sb3_res:
         sb3_epoch = eps * 50 / max(r[1] for r in sb3_res.values())
-        parts.append(f"epoch per seed (K={SWEEP_K} {SWEEP_PRECISION}) {per_seed:.1f}s = {per_seed / sb3_epoch:.2f}x SB3's {sb3_epoch:.1f}s")
+        parts.append(f"epoch per seed (K={SWEEP_K} {SWEEP_PRECISION}) {per_seed:.1f}s = {per_seed / sb3_epoch:.2f}x SB3's "
+                     f"{sb3_epoch:.1f}s")
     print("ratios, stacked seeds: " + "; ".join(parts))
 
 

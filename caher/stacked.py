@@ -448,8 +448,8 @@ class StackedTrainer:
             for seat in self.seats:
                 seat._open(seat.cfg, env_id, resume)
                 seat.ck = None
-                (seat.run_dir / JOB).write_text(json.dumps({"format": "caher-job-v1", "run_dir": str(Path(self.job_dir).absolute()),
-                                                            "seeds": self.seeds}))
+                job = {"format": "caher-job-v1", "run_dir": str(Path(self.job_dir).absolute()), "seeds": self.seeds}
+                (seat.run_dir / JOB).write_text(json.dumps(job))
             self.stack.agent.pull()  # the restored agents (or the fresh ones) into the stacked networks
         except BaseException:
             self.envs.close()
@@ -459,12 +459,13 @@ class StackedTrainer:
         """Every seed's checkpoint; one clear error when they are not all at the same epoch."""
         cks = []
         for d in self.dirs:
-            cks.append(checkpoint.load(d / CKPT) if (d / CKPT).is_file() or checkpoint.prev_path(d / CKPT).is_file() else None)
+            there = (d / CKPT).is_file() or checkpoint.prev_path(d / CKPT).is_file()
+            cks.append(checkpoint.load(d / CKPT) if there else None)
         epochs = [None if ck is None else int(ck["progress"]["epoch"]) for ck in cks]
         if len(set(epochs)) > 1:
             at = ", ".join(f"seed {s}: {'no checkpoint' if e is None else f'epoch {e}'}" for s, e in zip(self.seeds, epochs))
-            raise ValueError(f"resume={self.job_dir}: the seed dirs of this {self.k}-seed job are at different epochs ({at}), "
-                             "so they cannot go on as one job: start the job again")
+            raise ValueError(f"resume={self.job_dir}: the seed dirs of this {self.k}-seed job are at different epochs "
+                             f"({at}), so they cannot go on as one job: start the job again")
         if epochs[0] is None:
             raise checkpoint.CheckpointError(f"no checkpoint in the seed dirs of {self.job_dir}: "
                                              "pass the run dir of a job that finished at least one epoch")
@@ -531,7 +532,8 @@ class StackedTrainer:
     def _guard_params(self) -> None:
         for prm in self.stack.agent.parameters():
             if not torch.isfinite(prm).all():
-                raise Divergence("a network parameter is not finite: the run diverged; lower the learning rates or check the inputs")
+                raise Divergence("a network parameter is not finite: the run diverged; lower the learning rates or "
+                                 "check the inputs")
 
     def _status_all(self, status: str, reason: str = "") -> None:
         for seat in self.seats:

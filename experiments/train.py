@@ -4,7 +4,7 @@ Examples::
 
     caher-train algo=td3_her task=push train.epochs=1 train.episodes_per_epoch=10
     caher-train resume=runs/td3_her-push-s0/2026-12-14_10-00-00   # continue a killed run
-    caher-train algo=td3_caher seed=0 train.seeds_per_process=3 run_dir=runs/cell   # seeds 0-2 in one process, runs/cell/s0..s2
+    caher-train algo=td3_caher seed=0 train.seeds_per_process=3 run_dir=runs/cell   # seeds 0-2 in one process: runs/cell/s0..
     caher-train algo=td3_caher train.seeds_per_process=3 'run_dir="runs/cell-{seed}"'  # or a template (quoted for Hydra)
     caher-train resume=runs/cell/s0   # resume a K-seed job by any of its seed dirs (or its run_dir)
 """

@@ -35,8 +35,8 @@ def config(tmp_path, demos, *more, algo="td3_caher"):
     from experiments.train import compose
 
     extra = ["caher.fit_demos=true", "caher.max_fit_trajectories=8"] if algo == "td3_caher" else []
-    return compose([f"algo={algo}", f"demos.path={demos}", *TINY, *extra, f"mlflow.tracking_uri=sqlite:///{tmp_path}/mlruns.db",
-                    *more])
+    uri = f"mlflow.tracking_uri=sqlite:///{tmp_path}/mlruns.db"
+    return compose([f"algo={algo}", f"demos.path={demos}", *TINY, *extra, uri, *more])
 
 
 def curves(history: list[dict]) -> list[dict]:
@@ -77,8 +77,8 @@ def test_a_seed_of_a_k_seed_job_equals_that_seed_run_alone_bit_for_bit_at_fp32(t
                   "train.eval_episodes=3", algo=algo)
     assert job.envs.n == 4
     for j, seed in enumerate((3, 4)):
-        alone = run_alone(tmp_path, demos, tmp_path / f"alone{seed}", seed, "train.vector_env=inline", "train.eval_episodes=3",
-                          algo=algo)
+        alone = run_alone(tmp_path, demos, tmp_path / f"alone{seed}", seed, "train.vector_env=inline",
+                          "train.eval_episodes=3", algo=algo)
         got = curves([h[j] for h in job.history])
         assert got == curves(alone.history), seed
         assert got[-1]["train/critic_loss"] > 0 and len(got) == 2
@@ -111,7 +111,8 @@ def test_k3_job_gives_three_mlflow_runs_with_the_tags_params_and_metrics_of_sing
     assert cols(job, "params.") == cols(alone, "params.")
     tags = {c for c in cols(alone, "tags.") if not c.startswith("tags.mlflow.log-model")}
     assert tags <= cols(job, "tags.")
-    for col in [c for c in tags if c.startswith("tags.caher.") and c != "tags.caher.seed"] + ["tags.mlflow.user", "tags.algo"]:
+    shared = [c for c in tags if c.startswith("tags.caher.") and c != "tags.caher.seed"] + ["tags.mlflow.user", "tags.algo"]
+    for col in shared:
         assert set(job[col]) == {alone[col][0]}, col
     for key in ("train.seeds_per_process",):  # the one param that says how it ran
         assert list(job[f"params.{key}"]) == ["3"] * 3 and alone[f"params.{key}"][0] == "1"
@@ -173,7 +174,8 @@ def test_stacked_collection_policy_gives_each_row_its_seeds_actions(tmp_path, de
     assert len(sub.weights[0][0]) == 2  # only the seeds of those rows travel to the worker
     seeds = [[7, i, 7] for i in range(7)]
     got = pol(obs, goal, [np.random.default_rng(s) for s in seeds])
-    exp = np.stack([single[o](obs[i:i + 1], goal[i:i + 1], [np.random.default_rng(seeds[i])])[0] for i, o in enumerate(owner)])
+    exp = np.stack([single[o](obs[i:i + 1], goal[i:i + 1], [np.random.default_rng(seeds[i])])[0]
+                    for i, o in enumerate(owner)])
     np.testing.assert_array_equal(got, exp)
 
 
@@ -229,7 +231,8 @@ def test_sigkill_mid_epoch_then_resume_of_a_k_seed_job_is_exact(tmp_path, demos)
             "train.progress=false", "train.torch_threads=1", "train.seeds_per_process=2", "seed=5"]
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     whole = subprocess.run(cli(tmp_path, *args, "mlflow.experiment=whole", f"run_dir={tmp_path}/whole",
-                               f"hydra.run.dir={tmp_path}/hw"), cwd=tmp_path, capture_output=True, text=True, timeout=600, env=env)
+                               f"hydra.run.dir={tmp_path}/hw"),
+                           cwd=tmp_path, capture_output=True, text=True, timeout=600, env=env)
     assert whole.returncode == 0, whole.stderr[-2000:]
     job = tmp_path / "killed"
     proc = subprocess.Popen(cli(tmp_path, *args, "mlflow.experiment=killed", f"hydra.run.dir={job}"), cwd=tmp_path,
@@ -276,8 +279,9 @@ def test_bf16_cast_once_per_step_matches_autocast_and_differs_from_fp32(tmp_path
     torch.set_num_threads(1)
 
     def trained(precision, mode):
-        algos = [OffPolicy(config(tmp_path, demos, f"seed={s}", "demos.count=0", "demos.path=null", f"agent.precision={precision}",
-                                  algo="td3_her"), spec, rf, torch.device("cpu")) for s in range(2)]
+        algos = [OffPolicy(config(tmp_path, demos, f"seed={s}", "demos.count=0", "demos.path=null",
+                                  f"agent.precision={precision}", algo="td3_her"), spec, rf, torch.device("cpu"))
+                 for s in range(2)]
         for a, e in zip(algos, eps):
             a.observe(e)
         stack = SeedStack(algos, bf16_mode=mode)
