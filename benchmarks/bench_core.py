@@ -34,9 +34,9 @@ from caher.config import TaskConfig, TrainConfig  # noqa: E402
 from caher.envs import make_env  # noqa: E402
 
 B, H, OBS, G, A = 256, 256, 25, 3, 4
-# The sweeps' default way to run a cell's seeds on this machine kind (docs/stacked.md): K seeds per
-# process at this precision; (e) times a standard epoch of such a job.
-SWEEP_K, SWEEP_PRECISION = 4, "bf16"
+# The sweeps' default way to run a cell's seeds (docs/stacked.md): all seeds of a quick-profile cell (3) in
+# one process at this precision; (e) times a standard epoch of such a job.
+SWEEP_K, SWEEP_PRECISION = 3, "bf16"
 CHUNK = TrainConfig().updates_per_cycle  # updates per ``train`` call, as in a training cycle
 # our default update-to-data ratio: a cycle's updates over its env steps
 UTD = Fraction(CHUNK, TrainConfig().n_envs * TaskConfig().max_episode_steps).limit_denominator(50)
