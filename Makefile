@@ -68,8 +68,10 @@ mlflow-server-stop:
 PROFILE ?= quick
 JOBS ?= 0
 LAUNCHER ?= local
+# SEEDS_PER_JOB=K: a cell's seeds K at a time in one process (train.seeds_per_process; impl=core cells); empty = the profile's
+SEEDS_PER_JOB ?=
 SWEEP = $(BIN)/caher-sweep
-SWEEP_ARGS = profile=$(PROFILE) jobs=$(JOBS) launcher=$(LAUNCHER) $(ARGS)
+SWEEP_ARGS = profile=$(PROFILE) jobs=$(JOBS) launcher=$(LAUNCHER) $(if $(SEEDS_PER_JOB),seeds_per_job=$(SEEDS_PER_JOB)) $(ARGS)
 reproduce-table1: setup
 	$(SWEEP) table1 $(SWEEP_ARGS)
 	$(MAKE) --no-print-directory report PROFILE=$(PROFILE)

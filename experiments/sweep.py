@@ -38,13 +38,14 @@ ROOT = Path(__file__).resolve().parents[1]
 LAUNCHERS = ("local", "slurm", "submitit_local")
 # Keys whose value may differ between the saved and the wanted config of the same run without it
 # being another run: where it runs, how it is logged, and how far it goes (train.epochs: a run with
-# fewer epochs than the profile asks is resumed to reach them).
+# fewer epochs than the profile asks is resumed to reach them; train.seeds_per_process: a seed stacked with
+# others gives its curve alone, bit for bit at fp32, docs/stacked.md).
 VOLATILE = ("run_dir", "resume", "device", "mlflow", "sweep", "train.progress", "train.torch_threads",
-            "train.vector_env", "train.epochs", "demos.data_dir", "demos.path")
+            "train.vector_env", "train.epochs", "train.seeds_per_process", "demos.data_dir", "demos.path")
 OPTIONS = {"profile": "quick", "defs_dir": None, "jobs": "0", "launcher": "local", "runs_dir": "runs", "data_dir": None,
            "tracking_uri": "sqlite:///mlruns.db", "rerun_changed": "false", "dry_run": "false",
            "slurm_partition": None, "slurm_time_min": "720",
-           "only": None}
+           "only": None, "seeds_per_job": None}
 
 
 class SweepError(Exception):
@@ -99,6 +100,7 @@ class Run:
     overrides: list[str]  # the cell's overrides + the profile's (no seed, no run dir)
     epochs: int
     algo: str
+    impl: str = "core"  # the class that runs it (caher.algos): only impl=core stacks seeds in one process
     experiments: list[str] = field(default_factory=list)
     run_dir: Path = Path()
     state: str = "start"  # finished | resume | start | restart | changed
@@ -108,6 +110,70 @@ class Run:
     @property
     def key(self) -> str:
         return f"{self.cell}#s{self.seed}"
+
+
+@dataclass
+class Job:
+    """One process: one run, or K consecutive seeds of one cell trained together (``train.seeds_per_process``,
+    caher/stacked.py), whose seed dirs are the runs' own dirs (``<cell dir>/s<seed>``)."""
+    runs: list[Run]
+
+    @property
+    def first(self) -> Run:
+        return self.runs[0]
+
+    @property
+    def resume(self) -> bool:
+        return self.first.state == "resume"
+
+    @property
+    def name(self) -> str:
+        r = self.first
+        return r.key if len(self.runs) == 1 else f"{r.cell}#s{r.seed}-{self.runs[-1].seed}"
+
+
+def _job_seeds(run_dir: Path) -> tuple[int, ...] | None:
+    """The seeds of the K-seed job that made this run dir (its ``job.json``), or None for a single-seed run."""
+    f = run_dir / "job.json"
+    if not f.is_file():
+        return None
+    return tuple(int(x) for x in json.loads(f.read_text())["seeds"])
+
+
+def group_jobs(todo: list[Run], seeds_per_job: int) -> list[Job]:
+    """The processes that run ``todo``: runs to resume as the jobs that made them (one process per K-seed job),
+    runs to start in chunks of up to ``seeds_per_job`` consecutive seeds of one cell (impl=core cells only;
+    the others one run per process). Order: the first run's place in ``todo`` (seed-major)."""
+    jobs: list[Job] = []
+    by_job: dict[tuple, Job] = {}
+    fresh: dict[str, list[Run]] = {}
+    for r in todo:
+        if r.state == "resume":
+            seeds = _job_seeds(r.run_dir)
+            if seeds and len(seeds) > 1:
+                key = (r.cell, seeds)
+                if key not in by_job:
+                    by_job[key] = Job([])
+                    jobs.append(by_job[key])
+                by_job[key].runs.append(r)
+                continue
+            jobs.append(Job([r]))
+        elif seeds_per_job > 1 and r.impl == "core":
+            fresh.setdefault(r.cell, []).append(r)
+        else:
+            jobs.append(Job([r]))
+    for runs in fresh.values():
+        runs.sort(key=lambda r: r.seed)
+        chunk: list[Run] = []
+        for r in runs:
+            if chunk and (len(chunk) == seeds_per_job or r.seed != chunk[-1].seed + 1):
+                jobs.append(Job(chunk))
+                chunk = []
+            chunk.append(r)
+        if chunk:
+            jobs.append(Job(chunk))
+    order = {id(r): i for i, r in enumerate(todo)}
+    return sorted(jobs, key=lambda j: order[id(j.first)])
 
 
 def plan_runs(experiments: list[str], profile_name: str, runs_dir: str | Path, data_dir: str | None = None) -> list[Run]:
@@ -127,13 +193,14 @@ def plan_runs(experiments: list[str], profile_name: str, runs_dir: str | Path, d
             key = cell_key(cfg)
             member.setdefault(key, set()).add(name)
             if name in exps and key not in cells:
-                cells[key] = (ov, cfg.algo)
+                cells[key] = (ov, cfg.algo, cfg.impl)
     runs = []
     # Seed-major, so that every cell has a run early in a sweep that is cut off.
-    for seed, (key, (ov, algo)) in itertools.product(profile["seeds"], cells.items()):
+    for seed, (key, (ov, algo, impl)) in itertools.product(profile["seeds"], cells.items()):
         epochs = int(profile["epochs"][key.split("/")[1]])
         prof = [f"train.epochs={epochs}", f"train.eval_episodes={profile['eval_episodes']}", *profile.get("overrides", [])]
-        r = Run(cell=key, seed=int(seed), overrides=[*ov, *prof], epochs=epochs, algo=algo, experiments=sorted(member[key]))
+        r = Run(cell=key, seed=int(seed), overrides=[*ov, *prof], epochs=epochs, algo=algo, impl=str(impl),
+                experiments=sorted(member[key]))
         r.run_dir = Path(runs_dir) / profile_name / key.replace(":", "-") / f"s{seed}"
         runs.append(r)
     for r in runs:
@@ -180,17 +247,23 @@ def classify(r: Run, data_dir: str | None = None) -> None:
 
 
 # -- running -----------------------------------------------------------------------------------
-def command(r: Run, profile: str, threads: int, tracking_uri: str, data_dir: str | None, demo_path: str | None,
+def command(r: Run | Job, profile: str, threads: int, tracking_uri: str, data_dir: str | None, demo_path: str | None,
             fresh: bool = False, resume: bool = False) -> list[str]:
-    """The ``caher-train`` command of a run: resuming it (its state is ``resume``, or ``resume=True``) or
-    starting it (``fresh=True`` whatever its state)."""
+    """The ``caher-train`` command of a run or a job: resuming it (its state is ``resume``, or ``resume=True``)
+    or starting it (``fresh=True`` whatever its state). A K-seed job starts as its first seed with
+    ``train.seeds_per_process=K`` and the run dir template ``<cell dir>/s{seed}``; it resumes from its first
+    seed dir (caher.stacked.find_job finds the rest)."""
+    job = r if isinstance(r, Job) else Job([r])
+    r, k = job.first, len(job.runs)
     base = [sys.executable, "-m", "experiments.train"]
     common = ["train.progress=false", f"train.torch_threads={threads}", "hydra.output_subdir=null",
-              f"hydra.run.dir={r.run_dir}"]
+              f"hydra.run.dir={r.run_dir if k == 1 else r.run_dir.parent}"]
     if resume or (r.state == "resume" and not fresh):
         return [*base, f"resume={r.run_dir}", f"train.epochs={r.epochs}", *common]
+    run_dir = str(r.run_dir) if k == 1 else f"'{r.run_dir.parent}/s{{seed}}'"
     ov = [*r.overrides, f"seed={r.seed}", f"mlflow.tracking_uri={tracking_uri}", f"mlflow.experiment=caher-{profile}",
-          f"sweep.experiments={_quote(','.join(r.experiments))}", f"sweep.profile={profile}", f"run_dir={r.run_dir}"]
+          f"sweep.experiments={_quote(','.join(r.experiments))}", f"sweep.profile={profile}", f"run_dir={run_dir}",
+          *([f"train.seeds_per_process={k}"] if k > 1 else [])]
     if data_dir:
         ov.append(f"demos.data_dir={data_dir}")
     if demo_path:
@@ -224,17 +297,17 @@ class TrainJob:
     from its checkpoint into the same MLflow run (``resume_cmd``), or starts it anew if it was stopped
     before its first checkpoint."""
 
-    def __init__(self, start_cmd: list[str], resume_cmd: list[str], run_dir: str, log_path: str):
-        self.start_cmd, self.resume_cmd, self.run_dir, self.log_path = start_cmd, resume_cmd, run_dir, log_path
+    def __init__(self, start_cmd: list[str], resume_cmd: list[str], run_dirs: list[str], log_path: str):
+        self.start_cmd, self.resume_cmd, self.run_dirs, self.log_path = start_cmd, resume_cmd, run_dirs, log_path
         self.requeues = 0
         self._proc = None
 
     def command(self) -> list[str]:
-        d = Path(self.run_dir)
-        if resumable(d):
+        if resumable(Path(self.run_dirs[0])):  # a K-seed job checkpoints all its seeds together
             return self.resume_cmd
-        if d.exists():
-            shutil.rmtree(d)  # stopped before its first checkpoint: nothing to resume
+        for d in map(Path, self.run_dirs):
+            if d.exists():
+                shutil.rmtree(d)  # stopped before its first checkpoint: nothing to resume
         return self.start_cmd
 
     def __call__(self) -> dict:
@@ -323,15 +396,20 @@ def init_store(tracking_uri: str, experiment: str) -> None:
         raise SweepError(f"cannot open MLflow store {redact(tracking_uri)!r} ({str(e).splitlines()[0]}): fix tracking_uri=") from None
 
 
-def estimate_s(runs: list[Run], profile: dict, jobs: int) -> float:
+def estimate_s(procs: list[Job], profile: dict, jobs: int) -> float:
+    """Seconds for these processes, ``jobs`` at a time: the profile's seconds per epoch of one run, times
+    K x ``stacked_epoch_cost`` (seconds per seed-epoch in a K-seed job over one run's; 1 when unmeasured)."""
     per = profile.get("epoch_s", {})
-    total = sum(profile.get("start_s", 0) + (r.epochs - (r.done_epochs if r.state == "resume" else 0))
-                * per.get(r.algo, per.get("default", 60)) for r in runs)
+    total = 0.0
+    for job in procs:
+        r, k = job.first, len(job.runs)
+        epoch_s = per.get(r.algo, per.get("default", 60)) * (k * float(profile.get("stacked_epoch_cost", 1.0)) if k > 1 else 1)
+        total += profile.get("start_s", 0) + (r.epochs - (r.done_epochs if r.state == "resume" else 0)) * epoch_s
     return total / max(1, jobs)
 
 
 def print_plan(runs: list[Run], experiments: list[str], profile_name: str, profile: dict, jobs: int, launcher: str,
-               rerun_changed: bool) -> list[Run]:
+               rerun_changed: bool, seeds_per_job: int = 1) -> list[Job]:
     counts = {s: sum(r.state == s for r in runs) for s in ("finished", "resume", "start", "restart", "changed")}
     todo = [r for r in runs if r.state in ("resume", "start", "restart") or (rerun_changed and r.state == "changed")]
     cells = len({r.cell for r in runs})
@@ -346,40 +424,49 @@ def print_plan(runs: list[Run], experiments: list[str], profile_name: str, profi
             print(f"  changed: {r.key}: {r.why}")
         if r.state == "restart":
             print(f"  failed, restarting: {r.key}: {r.why}")
-    est = estimate_s(todo, profile, jobs)
+    procs = group_jobs(todo, seeds_per_job)
+    stacked = sum(len(j.runs) for j in procs if len(j.runs) > 1)
+    print(f"  {len(procs)} processes for {len(todo)} runs" + (f" ({stacked} runs in {sum(len(j.runs) > 1 for j in procs)} "
+          f"stacked-seed jobs of up to {seeds_per_job} seeds; seeds_per_job=1 runs one seed per process)" if stacked
+          else f" (one seed per process{'; seeds_per_job stacks only impl=core cells' if seeds_per_job > 1 else ''})"))
+    est = estimate_s(procs, profile, jobs)
     print(f"  launcher {launcher}, {jobs} at a time; estimated {est / 60:.0f} min for {len(todo)} runs")
-    return todo
+    return procs
 
 
-def launch(todo: list[Run], profile_name: str, jobs: int, launcher: str, tracking_uri: str, data_dir: str | None,
+def launch(todo: list[Job], profile_name: str, jobs: int, launcher: str, tracking_uri: str, data_dir: str | None,
            demo_paths: dict[str, str], runs_dir: str, slurm: dict | None = None) -> list[dict]:
     from tqdm import tqdm
 
     threads = torch_threads(jobs) if launcher == "local" else max(1, int((slurm or {}).get("cpus", 1)))
-    for r in todo:
-        if r.state in ("start", "restart", "changed") and r.run_dir.exists():
-            shutil.rmtree(r.run_dir)  # a fresh start; the old MLflow run keeps its status
-    cmds = [(r, command(r, profile_name, threads, tracking_uri, data_dir, demo_paths.get(r.key))) for r in todo]
+    for job in todo:
+        for r in job.runs:
+            if r.state in ("start", "restart", "changed") and r.run_dir.exists():
+                shutil.rmtree(r.run_dir)  # a fresh start; the old MLflow run keeps its status
+    # A K-seed job's seeds share one demo set (loaded once): the first seed's capped path serves them all.
+    cmds = [(job, command(job, profile_name, threads, tracking_uri, data_dir, demo_paths.get(job.first.key)))
+            for job in todo]
     log_dir = Path(runs_dir) / profile_name / "_logs"
     journal = Path(runs_dir) / profile_name / "sweep.jsonl"
     journal.parent.mkdir(parents=True, exist_ok=True)
     results = []
-    bar = tqdm(total=len(cmds), unit="run", desc=f"sweep {profile_name}", dynamic_ncols=True)
+    bar = tqdm(total=sum(len(j.runs) for j in todo), unit="run", desc=f"sweep {profile_name}", dynamic_ncols=True)
 
-    def record(r: Run, res: dict) -> None:
-        res = {"key": r.key, "run_dir": str(r.run_dir), "state": r.state, **res}
-        results.append(res)
-        with open(journal, "a") as f:
-            f.write(json.dumps(res) + "\n")
+    def record(job: Job, res: dict) -> None:
+        for r in job.runs:
+            row = {"key": r.key, "run_dir": str(r.run_dir), "state": r.state, "job": job.name, **res}
+            results.append(row)
+            with open(journal, "a") as f:
+                f.write(json.dumps(row) + "\n")
         if res["rc"] != 0:
-            log = log_dir / _log_name(r)
+            log = log_dir / _log_name(job)
             lines = [x for x in log.read_text(errors="replace").splitlines() if x.strip()] if log.is_file() else []
-            bar.write(f"failed (exit {res['rc']}): {r.key}: {lines[-1][:200] if lines else res.get('error', '')}; log {log}")
-        bar.update(1)
+            bar.write(f"failed (exit {res['rc']}): {job.name}: {lines[-1][:200] if lines else res.get('error', '')}; log {log}")
+        bar.update(len(job.runs))
 
     if launcher == "local":
         with ThreadPoolExecutor(max_workers=jobs) as pool:
-            futs = {pool.submit(execute, cmd, str(log_dir / _log_name(r))): r for r, cmd in cmds}
+            futs = {pool.submit(execute, cmd, str(log_dir / _log_name(job))): job for job, cmd in cmds}
             for f in as_completed(futs):
                 record(futs[f], f.result())
     else:
@@ -397,16 +484,19 @@ def launch(todo: list[Run], profile_name: str, jobs: int, launcher: str, trackin
             ex = submitit.AutoExecutor(folder=folder, cluster="local")
             ex.update_parameters(timeout_min=60)
         with ex.batch():
-            handles = [(r, ex.submit(TrainJob(command(r, profile_name, threads, tracking_uri, data_dir, demo_paths.get(r.key), fresh=True),
-                                              command(r, profile_name, threads, tracking_uri, data_dir, demo_paths.get(r.key), resume=True),
-                                              str(r.run_dir), str(log_dir / _log_name(r)))))
-                       for r, _ in cmds]
-        for r, h in handles:
+            handles = []
+            for job, _ in cmds:
+                demo = demo_paths.get(job.first.key)
+                handles.append((job, ex.submit(TrainJob(
+                    command(job, profile_name, threads, tracking_uri, data_dir, demo, fresh=True),
+                    command(job, profile_name, threads, tracking_uri, data_dir, demo, resume=True),
+                    [str(r.run_dir) for r in job.runs], str(log_dir / _log_name(job))))))
+        for job, h in handles:
             try:
                 res = h.result()
             except Exception as e:  # the job itself died (node failure, timeout)
                 res = {"start": None, "end": time.time(), "rc": -1, "error": str(e).splitlines()[0] if str(e) else ""}
-            record(r, res)
+            record(job, res)
     bar.close()
     return results
 
@@ -418,8 +508,9 @@ def torch_threads(jobs: int) -> int:
     return 1 if (os.cpu_count() or 1) // jobs < 2 else 0
 
 
-def _log_name(r: Run) -> str:
-    return r.key.replace("/", "_").replace(":", "-").replace("#", "_") + ".log"
+def _log_name(r: Run | Job) -> str:
+    name = r.name if isinstance(r, Job) else r.key
+    return name.replace("/", "_").replace(":", "-").replace("#", "_") + ".log"
 
 
 # -- the command line ------------------------------------------------------------------------
@@ -465,11 +556,19 @@ def run_sweep(argv: list[str]) -> list[dict]:
             raise SweepError(f"only={o['only']}: {', '.join(sorted(unknown))} not in this sweep; use some of "
                              f"{', '.join(sorted({r.algo for r in runs}))}")
         runs = [r for r in runs if r.algo in keep]
-    todo = print_plan(runs, experiments, o["profile"], profile, jobs, o["launcher"], rerun_changed)
+    spj = o["seeds_per_job"] if o["seeds_per_job"] is not None else profile.get("seeds_per_job", 1)
+    try:
+        seeds_per_job = int(spj)
+    except ValueError:
+        seeds_per_job = 0
+    if seeds_per_job < 1:
+        raise SweepError(f"seeds_per_job={spj}: use a whole number >= 1 (1 = one seed per process; e.g. 3 trains "
+                         "a cell's 3 seeds in one process)")
+    todo = print_plan(runs, experiments, o["profile"], profile, jobs, o["launcher"], rerun_changed, seeds_per_job)
     if o["dry_run"].lower() in ("1", "true", "yes") or not todo:
         return []
     init_store(o["tracking_uri"], f"caher-{o['profile']}")
-    demo_paths = prepare_demos(todo, profile, data_dir, workers=os.cpu_count() or 1)
+    demo_paths = prepare_demos([r for job in todo for r in job.runs], profile, data_dir, workers=os.cpu_count() or 1)
     slurm = {"partition": o["slurm_partition"], "time_min": o["slurm_time_min"], "cpus": 1}
     t0 = time.time()
     results = launch(todo, o["profile"], jobs, o["launcher"], o["tracking_uri"], o["data_dir"], demo_paths,

@@ -195,3 +195,33 @@ def _cmdline(proc_dir: Path) -> str:
         return (proc_dir / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace").strip()
     except OSError:
         return ""
+
+
+def test_seeds_per_job_trains_a_cells_seeds_in_one_process_and_resumes_the_job_as_one(tmp_path):
+    d = defs(tmp_path, epochs=1, seeds=(0, 1, 2))
+    (d / "tiny.yaml").write_text(yaml.safe_dump({"methods": ["td3_her"], "tasks": ["reach"], "axes": {}}))
+    p = sweep_cli(tmp_path, "tiny", "profile=tiny", "jobs=1", "seeds_per_job=2", f"defs_dir={d}")
+    assert "2 processes for 3 runs (2 runs in 1 stacked-seed jobs of up to 2 seeds" in p.stdout, p.stdout
+    df = store_runs(tmp_path)
+    assert len(df) == 3 and set(df["status"]) == {"FINISHED"} and sorted(df["tags.caher.seed"]) == ["0", "1", "2"]
+    cell = tmp_path / "runs/tiny/td3_her/reach/none/n0/r-/l0"
+    assert json.loads((cell / "s0/job.json").read_text())["seeds"] == [0, 1]
+    assert not (cell / "s2/job.json").exists()  # the odd seed out ran alone
+    assert sorted(j["job"] for j in journal(tmp_path)) == sorted(["td3_her/reach/none/n0/r-/l0#s0-1"] * 2
+                                                                  + ["td3_her/reach/none/n0/r-/l0#s2"])
+    # one more epoch asked for: the 2-seed job resumes as one process, into the same MLflow runs
+    prof = yaml.safe_load((d / "profiles/tiny.yaml").read_text())
+    prof["epochs"] = {"push": 2, "reach": 2}
+    (d / "profiles/tiny.yaml").write_text(yaml.safe_dump(prof))
+    again = sweep_cli(tmp_path, "tiny", "profile=tiny", "jobs=1", "seeds_per_job=2", f"defs_dir={d}")
+    assert "to resume 3" in again.stdout and "2 processes for 3 runs" in again.stdout, again.stdout
+    df2 = store_runs(tmp_path)
+    assert len(df2) == 3 and set(df2["run_id"]) == set(df["run_id"]) and set(df2["status"]) == {"FINISHED"}
+    client = mlflow.tracking.MlflowClient()
+    for run_id in df2["run_id"]:
+        assert sorted(m.step for m in client.get_metric_history(run_id, "env_steps")) == [1, 2]
+
+
+def test_seeds_per_job_bad_value_is_one_line(tmp_path):
+    p = sweep_cli(tmp_path, "table1", "profile=smoke", "seeds_per_job=0", "dry_run=true", check=False)
+    assert p.returncode == 2 and "seeds_per_job='0'" not in p.stderr and "seeds_per_job=0: use a whole number >= 1" in p.stderr
