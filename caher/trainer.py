@@ -451,8 +451,9 @@ def guard_finite_params(algo) -> None:
 
 
 class StopSignal:
-    """While active, SIGTERM (SLURM preemption) and SIGINT only set ``requested``; the trainer stops at
-    the next cycle boundary. A second SIGINT interrupts at once (KeyboardInterrupt)."""
+    """While active, SIGTERM (SLURM preemption), SIGUSR2 (the signal submitit has SLURM send before a
+    preemption or the time limit) and SIGINT only set ``requested``; the trainer stops at the next cycle
+    boundary. A second SIGINT interrupts at once (KeyboardInterrupt)."""
 
     def __init__(self):
         self.requested, self.signame, self.signum, self._old = False, "", 0, {}
@@ -464,8 +465,9 @@ class StopSignal:
 
     def __enter__(self):
         if threading.current_thread() is threading.main_thread():
-            for sig in (signal.SIGTERM, signal.SIGINT):
-                self._old[sig] = signal.signal(sig, self._handle)
+            for sig in (signal.SIGTERM, signal.SIGINT, getattr(signal, "SIGUSR2", None)):
+                if sig is not None:
+                    self._old[sig] = signal.signal(sig, self._handle)
         return self
 
     def __exit__(self, *exc):

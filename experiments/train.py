@@ -66,7 +66,36 @@ def resolve(cfg: DictConfig) -> tuple[Config, Path, bool]:
         return OmegaConf.to_object(base), run_dir, True
     run_dir = Path(cfg.run_dir) if cfg.run_dir else Path(HydraConfig.get().runtime.output_dir)
     cfg.run_dir = str(run_dir)
+    anchor_paths(cfg)
     return OmegaConf.to_object(cfg), run_dir, False
+
+
+def anchor_paths(cfg: DictConfig) -> None:
+    """A new run's store and demo paths made absolute before its config is saved, so that ``resume=`` from any
+    folder finds the same MLflow store (a relative ``sqlite:///mlruns.db`` is read from the working directory)
+    and the same demo files (a relative ``demos.data_dir`` would build the set again elsewhere)."""
+    from caher.tracking import sqlite_path
+
+    db = sqlite_path(cfg.mlflow.tracking_uri)
+    if db is not None and not db.is_absolute():
+        cfg.mlflow.tracking_uri = f"sqlite:///{db.resolve()}"
+    for key in ("demos.data_dir", "demos.path"):
+        v = OmegaConf.select(cfg, key)
+        if v and not Path(v).is_absolute():
+            OmegaConf.update(cfg, key, str(Path(v).resolve()), merge=False)
+
+
+def _hydra_run_dir(resume, run_dir, default) -> str:
+    """Hydra's own output folder (``hydra.run.dir``): the run dir itself, so that Hydra writes nothing outside it
+    (``resume=`` dir, else ``run_dir``, else the default ``runs/<algo>-<task>-s<seed>/<time>``); for a K-seed
+    job's ``{seed}`` template, the folder that holds its seed dirs."""
+    d = str(resume or run_dir or default)
+    return str(Path(d).parent) if "{seed}" in d else d
+
+
+OmegaConf.register_new_resolver("caher_run_dir", _hydra_run_dir, replace=True)
+# Hydra's config copy (.hydra/) goes into a new run's dir; a resumed run keeps the one its start wrote.
+OmegaConf.register_new_resolver("caher_hydra_subdir", lambda resume: None if resume else ".hydra", replace=True)
 
 
 @hydra.main(version_base="1.3", config_path="conf", config_name="config")
@@ -77,10 +106,16 @@ def app(cfg: DictConfig) -> float:
     from caher.trainer import make_trainer
     from caher.validate import check_tracking, validate
 
+    from caher.rundir import claim
+    from caher.stacked import seed_dir
+
     try:
         config, run_dir, resume = resolve(cfg)
         validate(config)
         check_seeds_per_process(config)
+        k = config.train.seeds_per_process
+        for d in [run_dir] if k == 1 else [seed_dir(config.run_dir, config.seed + i) for i in range(k)]:
+            claim(d)  # one process per run dir: a second caher-train here is refused before it writes
         if config.mlflow.enabled:
             check_tracking(config.mlflow.tracking_uri)
         trainer = make_trainer(config, run_dir, resume=resume)

@@ -7,7 +7,9 @@ defaults:
 
 hydra:
   run:
-    dir: runs/${algo}-${task.name}-s${seed}/${now:%Y-%m-%d_%H-%M-%S}
+    # the run dir itself (experiments/train.py _hydra_run_dir), so that Hydra writes nothing outside it
+    dir: ${caher_run_dir:${resume},${run_dir},runs/${algo}-${task.name}-s${seed}/${now:%Y-%m-%d_%H-%M-%S}}
+  output_subdir: ${caher_hydra_subdir:${resume}}
   sweep:
     dir: multirun/${now:%Y-%m-%d_%H-%M-%S}
     subdir: ${hydra.job.num}

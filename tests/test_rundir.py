@@ -1,0 +1,61 @@
+"""A run dir belongs to one process, and a run writes nowhere else: not Hydra's own folders, not the
+working directory of a resume."""
+
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import mlflow
+
+ROOT = Path(__file__).parents[1]
+TINY = ["algo=td3_her", "task=reach", "train.episodes_per_epoch=2", "train.updates_per_cycle=5", "train.eval_episodes=2",
+        "train.progress=false", "train.torch_threads=1", "train.vector_env=inline"]
+
+
+def train(cwd, *args, wait=True):
+    cmd = [sys.executable, "-m", "experiments.train", *args]
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    if not wait:
+        return subprocess.Popen(cmd, cwd=cwd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    return subprocess.run(cmd, cwd=cwd, env=env, capture_output=True, text=True, timeout=600)
+
+
+def test_a_second_run_on_a_run_dir_in_use_is_refused_and_the_first_goes_on(tmp_path):
+    run = tmp_path / "run"
+    first = train(tmp_path, *TINY, "train.epochs=3", f"run_dir={run}", "mlflow.enabled=false", wait=False)
+    deadline = time.time() + 120
+    while time.time() < deadline and not (run / "config.yaml").is_file():
+        time.sleep(0.1)
+    second = train(tmp_path, *TINY, "train.epochs=1", f"run_dir={run}", "mlflow.enabled=false")
+    out, err = first.communicate(timeout=600)
+    assert second.returncode == 2, second.stderr[-2000:]
+    lines = [x for x in second.stderr.splitlines() if x.strip()]
+    assert lines[-1].startswith(f"caher-train: error: run dir {run} is in use by another caher-train (pid {first.pid})")
+    assert "Traceback" not in second.stderr
+    assert first.returncode == 0, err[-2000:]
+    assert '"status": "FINISHED", "epoch": 3' in (run / "status.json").read_text()
+    # the lock ends with its process: a resume of the finished run may take the dir again
+    again = train(tmp_path, f"resume={run}", "train.epochs=4")
+    assert again.returncode == 0, again.stderr[-2000:]
+
+
+def test_a_run_writes_only_its_run_dir_and_its_store_and_resumes_from_any_folder(tmp_path):
+    start, other, run = tmp_path / "start", tmp_path / "other", tmp_path / "run"
+    start.mkdir()
+    other.mkdir()
+    p = train(start, *TINY, "train.epochs=1", f"run_dir={run}", "mlflow.tracking_uri=sqlite:///mlruns.db",
+              "mlflow.experiment=where")
+    assert p.returncode == 0, p.stderr[-2000:]
+    assert sorted(x.name for x in start.iterdir()) == ["mlruns", "mlruns.db"]  # the store the user named, nothing else
+    assert (run / ".hydra" / "config.yaml").is_file()  # Hydra's copy of the config is in the run dir
+    # resumed from another folder: the same store (saved absolute), nothing written there
+    r = train(other, f"resume={run}", "train.epochs=2")
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert list(other.iterdir()) == []
+    mlflow.set_tracking_uri(f"sqlite:///{start}/mlruns.db")
+    df = mlflow.search_runs(experiment_names=["where"])
+    assert len(df) == 1 and df["status"][0] == "FINISHED"
+    steps = [m.step for m in mlflow.tracking.MlflowClient().get_metric_history(df["run_id"][0], "env_steps")]
+    assert sorted(steps) == [1, 2]
