@@ -134,7 +134,7 @@ def test_cells_shared_by_table1_and_table2_are_planned_once(tmp_path, capsys):
 
 @pytest.mark.parametrize("args, needle", [
     (["tabel1", "profile=smoke"], "unknown experiment 'tabel1': use one of demos, lambda, ratio, table1, table2, all"),
-    (["table1", "profile=fast"], "unknown profile 'fast': use one of curves, paper, quick, smoke"),
+    (["table1", "profile=fast"], "unknown profile 'fast': use one of curves, curves_k3, paper, quick, smoke"),
     (["table1", "profile=smoke", "launcher=ray"], "unknown launcher 'ray': use one of local, slurm, submitit_local"),
     (["table1", "profil=smoke"], "unknown option 'profil=smoke'"),
 ])
