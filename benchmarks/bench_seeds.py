@@ -14,6 +14,9 @@ per seed-epoch against one seed per process.
     timed round-robin in slices (median), so that the machine's drift hits them alike.
 (b) one standard epoch (100 episodes, the default updates per cycle, 10 eval episodes) of a K-seed job
     with worker-process collection and automatic threads: wall time, and that divided by K.
+``--sb3`` adds Stable-Baselines3's TD3 + HerReplayBuffer ``train()`` (same nets, batch, lr) to (a)'s round-robin,
+so that it meets the same load, and (with ``--epoch``) times its ``learn()`` of one epoch's 5000 steps at our
+update-to-data ratio right after ours.
 bench_core.py (``make bench``) prints both as its seeds column and ratio line.
 """
 
@@ -80,11 +83,41 @@ def build(k: int, variant: str):
     return algo
 
 
-def seed_update_ms(ks, variants, threads: int, n: int, rounds: int = 5) -> dict:
+class SB3Train:
+    """Stable-Baselines3 TD3 + HerReplayBuffer on FetchPush-v4 (bench_core.py's settings), its buffer filled by
+    1000 steps; ``train(n)`` = ``model.train(gradient_steps=n)``, the part comparable to an update."""
+
+    def __init__(self):
+        from stable_baselines3 import TD3, HerReplayBuffer
+        from stable_baselines3.common.noise import NormalActionNoise
+
+        from bench_core import UTD
+        from caher.envs import make_env
+
+        self.steps_per_train = UTD
+        self.model = TD3("MultiInputPolicy", make_env("FetchPush-v4"), learning_rate=1e-3, buffer_size=100_000, batch_size=256,
+                         gamma=0.98, tau=0.05, policy_kwargs=dict(net_arch=[256, 256, 256]), replay_buffer_class=HerReplayBuffer,
+                         replay_buffer_kwargs=dict(n_sampled_goal=4, goal_selection_strategy="future"),
+                         action_noise=NormalActionNoise(np.zeros(4), 0.2 * np.ones(4)), learning_starts=1000,
+                         train_freq=(UTD.denominator, "step"), gradient_steps=UTD.numerator, device="cpu", verbose=0, seed=0)
+        self.model.learn(total_timesteps=1000)
+
+    def train(self, n: int) -> None:
+        self.model.train(gradient_steps=n, batch_size=256)
+
+    def epoch_s(self, steps: int) -> float:
+        t = time.perf_counter()
+        self.model.learn(total_timesteps=steps, reset_num_timesteps=False)
+        return time.perf_counter() - t
+
+
+def seed_update_ms(ks, variants, threads: int, n: int, rounds: int = 5, sb3: bool = False) -> dict:
     """{(variant, K): median ms per seed-update} at ``threads`` torch threads; "one seed fp32"/"one seed bf16"
-    are the unstacked single-seed update (K = 1)."""
+    are the unstacked single-seed update (K = 1), ("SB3", 1) SB3's ``train()`` per update."""
     torch.set_num_threads(threads)
     algos = {("one seed " + p, 1): build(1, "one seed " + p) for p in dict.fromkeys(VARIANTS[v][0] for v in variants)}
+    if sb3:
+        algos["SB3", 1] = SB3Train()
     algos.update({(v, k): build(k, v) for v in variants for k in ks})
     times: dict = {key: [] for key in algos}
     for _ in range(rounds):
@@ -122,6 +155,9 @@ def table(ms: dict, ks, variants) -> list[str]:
     one = [key for key in ms if key[0].startswith("one seed")]
     rows.append("one seed per process (unstacked, today's path): " + ", ".join(
         f"{v[len('one seed '):]} {1e3 / ms[v, 1]:.1f}/s ({ms[v, 1]:.2f} ms)" for v, _ in one))
+    if ("SB3", 1) in ms:
+        rows.append(f"SB3 TD3 + HerReplayBuffer train(), fp32, same round-robin: {1e3 / ms['SB3', 1]:.1f}/s "
+                    f"({ms['SB3', 1]:.2f} ms)")
     return rows
 
 
@@ -132,18 +168,33 @@ def main() -> None:
     ap.add_argument("--threads", type=int, nargs="+", default=[1, 2])
     ap.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
     ap.add_argument("--epoch", nargs=2, metavar=("K", "PRECISION"), help="also one standard epoch of a K-seed job")
+    ap.add_argument("--sb3", action="store_true", help="SB3's train() in the round-robin (and its epoch with --epoch)")
+    ap.add_argument("--rounds", type=int, default=5, help="round-robin slices (each at least one cycle per variant)")
     a = ap.parse_args()
     n = 200 if a.quick else 2000
     for th in a.threads:
-        ms = seed_update_ms(a.ks, a.variants, th, n)
+        ms = seed_update_ms(a.ks, a.variants, th, n, a.rounds, sb3=a.sb3)
         print(f"--- {th} torch thread(s): seed-updates/s (ms per seed-update)")
         print("\n".join(table(ms, a.ks, a.variants)), flush=True)
+        for prec in [v for v in ("fp32", "bf16") if v in a.variants]:
+            best = min((key for key in ms if key[0] == prec), key=ms.__getitem__)
+            line = (f"ratios {prec}, {th} thread(s): best K={best[1]} {1e3 / ms[best]:.1f} seed-updates/s = "
+                    f"{ms['one seed ' + prec, 1] / ms[best]:.2f}x one seed per process at {prec}, "
+                    f"{ms['one seed fp32', 1] / ms[best]:.2f}x at fp32")
+            if a.sb3:
+                line += f", {ms['SB3', 1] / ms[best]:.2f}x SB3"
+            print(line)
     if a.epoch:
         k, prec = int(a.epoch[0]), a.epoch[1]
         m = stacked_epoch(k, prec, 10 if a.quick else 100)
         split = {key.split("/")[1]: m[key] for key in m if key.startswith("time/")}
         print(f"epoch of a K={k} {prec} job: {m['epoch_wall_s']:.1f}s, {m['epoch_wall_s'] / k:.1f}s per seed  "
-              + "  ".join(f"{key} {v:.1f}s" for key, v in split.items()))
+              + "  ".join(f"{key} {v:.1f}s" for key, v in split.items()), flush=True)
+        if a.sb3:
+            eps = 10 if a.quick else 100
+            s = SB3Train().epoch_s(eps * 50)
+            print(f"SB3 learn() of one epoch ({eps * 50} steps at our update-to-data ratio): {s:.1f}s; "
+                  f"ours per seed / SB3 = {m['epoch_wall_s'] / k / s:.2f}")
 
 
 if __name__ == "__main__":
