@@ -280,6 +280,25 @@ def execute(cmd: list[str], log_path: str) -> dict:
     return {"start": t0, "end": time.time(), "rc": rc}
 
 
+RUN_FILES = ("status.json", "config.yaml", "checkpoint.pt", "job.json", ".lock", "train.log")
+
+
+def remove_run_dir(d: Path) -> None:
+    """Delete a run dir for a fresh start, and nothing else: it must be a folder that holds only what a
+    caher-train run writes (or nothing), at least three levels below the file system's root; anything else
+    raises instead of being deleted."""
+    d = Path(d)
+    if not d.exists():
+        return
+    r = d.resolve()
+    names = {p.name for p in r.iterdir()} if r.is_dir() else set()
+    if (not r.is_dir() or len(r.parts) < 4 or r == Path.cwd().resolve() or r in Path.cwd().resolve().parents
+            or (names and not names & set(RUN_FILES))):
+        raise SweepError(f"refusing to delete {d}: it does not look like a caher-train run dir "
+                         f"(none of {', '.join(RUN_FILES)} in it)")
+    shutil.rmtree(r)
+
+
 def resumable(run_dir: Path) -> bool:
     """A checkpoint to resume from: the latest, or the one kept before it (caher.checkpoint.prev_path),
     which caher-train falls back to when the latest is cut off or corrupt."""
@@ -298,7 +317,10 @@ class TrainJob:
     before its first checkpoint."""
 
     def __init__(self, start_cmd: list[str], resume_cmd: list[str], run_dirs: list[str], log_path: str):
-        self.start_cmd, self.resume_cmd, self.run_dirs, self.log_path = start_cmd, resume_cmd, run_dirs, log_path
+        if isinstance(run_dirs, (str, Path)):
+            raise TypeError("TrainJob(run_dirs=...) takes a list of run dirs, not one path")
+        self.start_cmd, self.resume_cmd, self.log_path = start_cmd, resume_cmd, log_path
+        self.run_dirs = [str(d) for d in run_dirs]
         self.requeues = 0
         self._proc = None
 
@@ -306,8 +328,7 @@ class TrainJob:
         if resumable(Path(self.run_dirs[0])):  # a K-seed job checkpoints all its seeds together
             return self.resume_cmd
         for d in map(Path, self.run_dirs):
-            if d.exists():
-                shutil.rmtree(d)  # stopped before its first checkpoint: nothing to resume
+            remove_run_dir(d)  # stopped before its first checkpoint: nothing to resume
         return self.start_cmd
 
     def __call__(self) -> dict:
@@ -441,8 +462,8 @@ def launch(todo: list[Job], profile_name: str, jobs: int, launcher: str, trackin
     threads = torch_threads(jobs) if launcher == "local" else max(1, int((slurm or {}).get("cpus", 1)))
     for job in todo:
         for r in job.runs:
-            if r.state in ("start", "restart", "changed") and r.run_dir.exists():
-                shutil.rmtree(r.run_dir)  # a fresh start; the old MLflow run keeps its status
+            if r.state in ("start", "restart", "changed"):
+                remove_run_dir(r.run_dir)  # a fresh start; the old MLflow run keeps its status
     # A K-seed job's seeds share one demo set (loaded once): the first seed's capped path serves them all.
     cmds = [(job, command(job, profile_name, threads, tracking_uri, data_dir, demo_paths.get(job.first.key)))
             for job in todo]

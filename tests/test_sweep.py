@@ -162,7 +162,7 @@ def test_submitit_local_preemption_requeues_the_job_and_it_resumes_into_the_same
     log = tmp_path / "run.log"
     job = sweep.TrainJob(sweep.command(r, "tiny", 1, uri, str(tmp_path / "data"), None, fresh=True),
                          sweep.command(r, "tiny", 1, uri, str(tmp_path / "data"), None, resume=True),
-                         str(r.run_dir), str(log))
+                         [str(r.run_dir)], str(log))
     ex = submitit.AutoExecutor(folder=tmp_path / "submitit", cluster="local")
     ex.update_parameters(timeout_min=15)
     handle = ex.submit(job)
@@ -225,3 +225,23 @@ def test_seeds_per_job_trains_a_cells_seeds_in_one_process_and_resumes_the_job_a
 def test_seeds_per_job_bad_value_is_one_line(tmp_path):
     p = sweep_cli(tmp_path, "table1", "profile=smoke", "seeds_per_job=0", "dry_run=true", check=False)
     assert p.returncode == 2 and "seeds_per_job='0'" not in p.stderr and "seeds_per_job=0: use a whole number >= 1" in p.stderr
+
+
+def test_only_a_run_dir_is_ever_deleted(tmp_path):
+    """A fresh start deletes the old run dir; anything that is not one (a path's parent, a folder of other
+    files, a one-path argument where a list is due) is refused, never deleted."""
+    run = tmp_path / "a" / "b" / "s0"
+    run.mkdir(parents=True)
+    (run / "status.json").write_text("{}")
+    sweep.remove_run_dir(run)
+    assert not run.exists()
+    other = tmp_path / "a" / "keep"
+    other.mkdir()
+    (other / "notes.txt").write_text("mine")
+    with pytest.raises(sweep.SweepError, match="does not look like a caher-train run dir"):
+        sweep.remove_run_dir(other)
+    assert (other / "notes.txt").read_text() == "mine"
+    with pytest.raises(sweep.SweepError):
+        sweep.remove_run_dir(Path("/"))
+    with pytest.raises(TypeError, match="takes a list of run dirs"):
+        sweep.TrainJob(["x"], ["y"], str(run), str(tmp_path / "log"))
