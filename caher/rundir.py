@@ -1,8 +1,9 @@
 """A run dir belongs to one process at a time.
 
-:func:`claim` takes an exclusive ``flock`` on ``<run dir>/.lock`` and holds it until the process ends
-(the kernel drops it then, however the process ends: flock(2)), so a second ``caher-train`` started
-on the same run dir, fresh or resumed, is refused before it writes anything there.
+:func:`claim` takes an exclusive ``flock`` on the run dir itself (a descriptor of the folder, so that no
+lock file is left in it) and holds it until the process ends (the kernel drops it then, however the
+process ends: flock(2)), so a second ``caher-train`` started on the same run dir, fresh or resumed, is
+refused before it writes anything there.
 """
 
 from __future__ import annotations
@@ -15,7 +16,6 @@ try:
 except ImportError:  # not on Windows: no lock there
     fcntl = None
 
-LOCK = ".lock"
 _held: dict[str, int] = {}  # run dir -> the descriptor that holds its lock, for the life of the process
 
 
@@ -30,16 +30,13 @@ def claim(run_dir: str | Path) -> None:
     key = str(d.resolve())
     if key in _held or fcntl is None:
         return
-    fd = os.open(d / LOCK, os.O_RDWR | os.O_CREAT, 0o644)
+    fd = os.open(d, os.O_RDONLY)
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except BlockingIOError:
-        holder = os.read(fd, 32).decode(errors="replace").strip() or "?"
         os.close(fd)
-        raise RunDirBusy(f"run dir {d} is in use by another caher-train (pid {holder}): wait for it to end, "
+        raise RunDirBusy(f"run dir {d} is in use by another caher-train: wait for it to end, "
                          "or give this run another run_dir=") from None
-    os.ftruncate(fd, 0)
-    os.write(fd, str(os.getpid()).encode())
     _held[key] = fd
 
 

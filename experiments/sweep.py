@@ -280,7 +280,7 @@ def execute(cmd: list[str], log_path: str) -> dict:
     return {"start": t0, "end": time.time(), "rc": rc}
 
 
-RUN_FILES = ("status.json", "config.yaml", "checkpoint.pt", "job.json", ".lock", "train.log")
+RUN_FILES = ("status.json", "config.yaml", "checkpoint.pt", "job.json", "train.log")
 
 
 def remove_run_dir(d: Path) -> None:

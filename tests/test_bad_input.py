@@ -139,7 +139,7 @@ def test_resume_dir_that_is_not_a_run_is_refused(tmp_path, earlier_run):
     run_dir, store, before = earlier_run
     (tmp_path / "empty").mkdir()
     p = run("experiments.train", [f"resume={tmp_path}/empty", "train.epochs=2", f"hydra.run.dir={tmp_path}/h"], tmp_path)
-    assert_refused(p, "no config.yaml there; pass the run dir of an earlier caher-train run")
+    assert_refused(p, "no config.yaml there and no seed dirs of a K-seed job")
     assert snapshot(run_dir, store) == before
 
 

@@ -32,7 +32,7 @@ def test_a_second_run_on_a_run_dir_in_use_is_refused_and_the_first_goes_on(tmp_p
     out, err = first.communicate(timeout=600)
     assert second.returncode == 2, second.stderr[-2000:]
     lines = [x for x in second.stderr.splitlines() if x.strip()]
-    assert lines[-1].startswith(f"caher-train: error: run dir {run} is in use by another caher-train (pid {first.pid})")
+    assert lines[-1].startswith(f"caher-train: error: run dir {run} is in use by another caher-train: wait for it")
     assert "Traceback" not in second.stderr
     assert first.returncode == 0, err[-2000:]
     assert '"status": "FINISHED", "epoch": 3' in (run / "status.json").read_text()
