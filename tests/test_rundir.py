@@ -1,7 +1,9 @@
 """A run dir belongs to one process, and a run writes nowhere else: not Hydra's own folders, not the
 working directory of a resume."""
 
+import json
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -24,20 +26,23 @@ def train(cwd, *args, wait=True):
 
 def test_a_second_run_on_a_run_dir_in_use_is_refused_and_the_first_goes_on(tmp_path):
     run = tmp_path / "run"
-    first = train(tmp_path, *TINY, "train.epochs=3", f"run_dir={run}", "mlflow.enabled=false", wait=False)
+    first = train(tmp_path, *TINY, "train.epochs=500", f"run_dir={run}", "mlflow.enabled=false", wait=False)
     deadline = time.time() + 120
     while time.time() < deadline and not (run / "config.yaml").is_file():
         time.sleep(0.1)
     second = train(tmp_path, *TINY, "train.epochs=1", f"run_dir={run}", "mlflow.enabled=false")
+    assert first.poll() is None, "the first run ended before the second started: make it longer"
+    first.send_signal(signal.SIGTERM)  # it goes on until told to stop, then stops at a safe point
     out, err = first.communicate(timeout=600)
     assert second.returncode == 2, second.stderr[-2000:]
     lines = [x for x in second.stderr.splitlines() if x.strip()]
     assert lines[-1].startswith(f"caher-train: error: run dir {run} is in use by another caher-train: wait for it")
     assert "Traceback" not in second.stderr
-    assert first.returncode == 0, err[-2000:]
-    assert '"status": "FINISHED", "epoch": 3' in (run / "status.json").read_text()
-    # the lock ends with its process: a resume of the finished run may take the dir again
-    again = train(tmp_path, f"resume={run}", "train.epochs=4")
+    assert first.returncode == 128 + signal.SIGTERM, err[-2000:]
+    st = json.loads((run / "status.json").read_text())
+    assert st["status"] == "PREEMPTED" and st["epoch"] >= 1
+    # the lock ends with its process: a resume of the stopped run may take the dir again
+    again = train(tmp_path, f"resume={run}", f"train.epochs={st['epoch'] + 1}")
     assert again.returncode == 0, again.stderr[-2000:]
 
 
