@@ -18,3 +18,14 @@ def push_env():
 @pytest.fixture
 def rng():
     return np.random.default_rng(0)
+
+
+@pytest.fixture(scope="session")
+def demos(tmp_path_factory):
+    """A 6-episode high-quality Push demo file (seed 11), for tiny runs with demos."""
+    from caher.demos import generate, save
+
+    path = tmp_path_factory.mktemp("demos") / "push-6.npz"
+    eps, meta = generate("push", "high", 6, seed=11)
+    save(path, eps, meta)
+    return path

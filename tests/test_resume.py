@@ -22,16 +22,6 @@ ALGOS = {
 }
 
 
-@pytest.fixture(scope="module")
-def demos(tmp_path_factory):
-    from caher.demos import generate, save
-
-    path = tmp_path_factory.mktemp("demos") / "push-6.npz"
-    eps, meta = generate("push", "high", 6, seed=11)
-    save(path, eps, meta)
-    return path
-
-
 def command(tmp_path, algo, demos, run_dir, experiment, *more):
     return [sys.executable, "-m", "experiments.train", *ALGOS[algo], "task=push", f"demos.path={demos}",
             "train.epochs=3", "train.episodes_per_epoch=4", "train.updates_per_cycle=5", "train.eval_episodes=2",

@@ -21,16 +21,6 @@ TINY = ["task=push", "train.epochs=2", "train.episodes_per_epoch=2", "train.upda
         "train.progress=false", "train.torch_threads=1"]
 
 
-@pytest.fixture(scope="module")
-def demos(tmp_path_factory):
-    from caher.demos import generate, save
-
-    path = tmp_path_factory.mktemp("demos") / "push-6.npz"
-    eps, meta = generate("push", "high", 6, seed=11)
-    save(path, eps, meta)
-    return path
-
-
 def config(tmp_path, demos, *more, algo="td3_caher"):
     from experiments.train import compose
 
