@@ -3,7 +3,7 @@ compact PPO (Schulman et al. 2017, arXiv:1707.06347) as its policy optimiser.
 
 * **Discriminator** ``D(x, a) = sigmoid(f(x, a))``, ``x = normalised observation || goal``, is the
   probability that a transition comes from the demonstrations. It is an MLP
-  (``caher.networks.mlp``, ``agent.hidden`` x ``agent.layers``) trained with the logistic loss,
+  (``caher.networks.MLP``, ``agent.hidden`` x ``agent.layers``) trained with the logistic loss,
   demos labelled 1 and the agent's current rollout labelled 0 (Ho & Ermon eq. 17 with the labels
   swapped), plus an optional gradient penalty ``gp * (||grad_x,a f||_2 - 1)^2`` on random
   interpolates between demo and agent transitions (Gulrajani et al. 2017; ``extra.grad_penalty``,
@@ -18,7 +18,7 @@ compact PPO (Schulman et al. 2017, arXiv:1707.06347) as its policy optimiser.
   from ``act`` until ``observe``, which raises if they do not match the episode's actions).
   Deterministic evaluation uses ``mu``, and ``policy_state()``
   exports ``mu`` with the normalisers in the ``caher/policy.py`` format, as every algorithm does.
-* **Value** ``V(x)``: ``caher.networks.mlp``. Advantages by GAE(gamma, lambda); the last state of
+* **Value** ``V(x)``: ``caher.networks.MLP``. Advantages by GAE(gamma, lambda); the last state of
   each (time-limit) episode is bootstrapped with ``V(s_T)``.
 * **PPO**: clipped surrogate, ``ppo_epochs`` passes of minibatches of ``minibatch`` transitions
   per rollout, advantages normalised per minibatch, gradient norm clipped; value by MSE with its
@@ -86,7 +86,7 @@ import torch.nn.functional as F
 
 from caher.algos import check_learner
 from caher.envs import EnvSpec
-from caher.networks import Actor, mlp
+from caher.networks import MLP, Actor
 from caher.normalizer import Normalizer, network_input
 from caher.policy import policy_state
 
@@ -141,10 +141,11 @@ class PPOAgent:
         self.cfg, self.spec, self.device, self.opts = cfg, spec, device, opts
         inp = spec.obs_dim + spec.goal_dim
         torch.manual_seed(seed)
-        self.actor = Actor(inp, spec.act_dim, cfg.hidden, cfg.layers).to(device)
+        bf16 = cfg.precision == "bf16"  # agent.precision: hidden layers of all three nets, as the core's
+        self.actor = Actor(inp, spec.act_dim, cfg.hidden, cfg.layers, bf16=bf16).to(device)
         self.log_std = torch.nn.Parameter(torch.full((spec.act_dim,), math.log(opts["init_std"]), device=device))
-        self.value = mlp(inp, 1, cfg.hidden, cfg.layers).to(device)
-        self.disc = mlp(inp + spec.act_dim, 1, cfg.hidden, cfg.layers).to(device)
+        self.value = MLP(inp, 1, cfg.hidden, cfg.layers, bf16=bf16).to(device)
+        self.disc = MLP(inp + spec.act_dim, 1, cfg.hidden, cfg.layers, bf16=bf16).to(device)
         self.actor_opt = torch.optim.Adam([*self.actor.parameters(), self.log_std], lr=cfg.lr_actor)
         self.value_opt = torch.optim.Adam(self.value.parameters(), lr=cfg.lr_critic)
         self.disc_opt = torch.optim.Adam(self.disc.parameters(), lr=opts["disc_lr"])

@@ -31,6 +31,22 @@ def _hidden_precision(x: torch.Tensor, bf16: bool):
     return torch.autocast(x.device.type, dtype=torch.bfloat16) if bf16 else nullcontext()
 
 
+class MLP(nn.Sequential):
+    """``mlp``'s layers (same init draws, same state-dict keys) run as the actor runs them: with ``bf16``
+    the hidden layers under bfloat16 autocast and the output layer in float32 on the upcast activations."""
+
+    def __init__(self, inp: int, out: int, hidden: int = 256, layers: int = 3, bf16: bool = False):
+        super().__init__(*mlp(inp, out, hidden, layers))
+        self.bf16 = bf16
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        *hidden, last = self
+        with _hidden_precision(x, self.bf16):
+            for m in hidden:
+                x = m(x)
+        return last(x.float())
+
+
 class Actor(nn.Module):
     """Deterministic policy ``tanh(MLP(obs||goal))`` with outputs in ``[-1, 1]``."""
 

@@ -193,6 +193,35 @@ def test_bf16_networks_track_fp32_and_keep_fp32_weights_and_outputs():
     assert all(p.dtype == torch.float32 for p in ag.critic.parameters())
 
 
+def test_mlp_runs_like_the_plain_sequential_at_fp32_and_its_hidden_layers_in_bf16():
+    """caher.networks.MLP (GAIL's value and discriminator): at fp32 the plain ``mlp`` bit for bit, with the same
+    init draws and state-dict keys (earlier GAIL checkpoints load); with bf16 the hidden layers run in bfloat16
+    and the output stays float32."""
+    from caher.networks import MLP, mlp
+
+    torch.manual_seed(0)
+    plain = mlp(8, 1, 64, 3)
+    torch.manual_seed(0)
+    m32, m16 = MLP(8, 1, 64, 3), MLP(8, 1, 64, 3, bf16=True)
+    assert list(m32.state_dict()) == list(plain.state_dict())
+    m16.load_state_dict(m32.state_dict())
+    x = torch.randn(256, 8)
+    assert torch.equal(m32(x), plain(x))
+    y16 = m16(x)
+    assert y16.dtype == torch.float32 and not torch.equal(y16, plain(x))
+    torch.testing.assert_close(y16, plain(x), atol=0.03, rtol=0.03)
+
+
+def test_gail_nets_follow_agent_precision():
+    from baselines.gail import PPOAgent
+
+    nets = {p: PPOAgent(AgentConfig(precision=p, learner="ppo"), SPEC, torch.device("cpu"), {"init_std": 0.5, "disc_lr": 1e-3})
+            for p in ("fp32", "bf16")}
+    assert nets["fp32"].actor.bf16 is False and nets["bf16"].actor.bf16 is True
+    for k in ("value", "disc"):
+        assert getattr(nets["fp32"], k).bf16 is False and getattr(nets["bf16"], k).bf16 is True
+
+
 def test_bc_loss_q_filter_keeps_only_demo_actions_the_critic_prefers():
     from caher.agent import bc_loss
 
