@@ -14,7 +14,7 @@ import pandas as pd
 from . import figures, paper, tables
 from .gather import eval_states, write_csv
 from .paper import COLOR, EXTRA_COLORS, FIGURES, LABEL, MAKE_TARGET
-from .stats import StatsConfig
+from .stats import StatsConfig, seed_wall_time_s
 
 
 @dataclass
@@ -63,7 +63,7 @@ def missing(experiment: str, profile: str, what: str) -> str:
 
 
 def provenance(df: pd.DataFrame, info: dict) -> dict:
-    runs = df.groupby("run_id").agg(wall=("wall_time_s", "max"), commit=("git_commit", "first"), dirty=("git_dirty", "first"),
+    runs = df.assign(wall_seed=seed_wall_time_s(df)).groupby("run_id").agg(wall=("wall_seed", "max"), commit=("git_commit", "first"), dirty=("git_dirty", "first"),
                                     seed=("seed", "first"), epochs=("epoch", "max"))
     commits = runs.groupby("commit").size().sort_values(ascending=False)
     from caher.tracking import git_state
@@ -81,7 +81,7 @@ def provenance(df: pd.DataFrame, info: dict) -> dict:
         "report's git commit": f"{commit[:10]}{' (dirty)' if dirty else ''}",
         "date": _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
         "machine": f"{platform.node()} ({platform.platform()}, {os.cpu_count()} CPUs, Python {platform.python_version()})",
-        "total compute time": f"{np.nansum(runs['wall']) / 3600:.2f} h (sum of the runs' final wall_time_s)",
+        "total compute time": f"{np.nansum(runs['wall']) / 3600:.2f} h (sum of the runs' final wall time per seed)",
     }
 
 

@@ -26,7 +26,7 @@ RUN_COLUMNS = {
     "action_l2": "str", "experiments": "str", "profile": "str", "seed": "int64",
     "git_commit": "str", "git_dirty": "str",
     "demo_success_rate": "float64", "epochs_planned": "float64", "episodes_per_epoch": "float64",
-    "eval_episodes": "float64",
+    "eval_episodes": "float64", "seeds_per_process": "float64",
 }
 # tag -> column (caher.tracking.run_tags is the contract)
 TAGS = {"caher.cell": "cell", "caher.algo": "algo", "caher.task": "task", "caher.demo_quality": "demo_quality",
@@ -34,7 +34,8 @@ TAGS = {"caher.cell": "cell", "caher.algo": "algo", "caher.task": "task", "caher
         "caher.experiment": "experiments", "caher.profile": "profile", "caher.seed": "seed",
         "caher.git_commit": "git_commit", "caher.git_dirty": "git_dirty"}
 PARAMS = {"demos.success_rate": "demo_success_rate", "train.epochs": "epochs_planned",
-          "train.episodes_per_epoch": "episodes_per_epoch", "train.eval_episodes": "eval_episodes"}
+          "train.episodes_per_epoch": "episodes_per_epoch", "train.eval_episodes": "eval_episodes",
+          "train.seeds_per_process": "seeds_per_process"}
 # metric (logged at step=epoch by caher.trainer) -> column
 METRICS = {"eval/success_rate": "success", "eval/success_rate_ema": "success_ema_logged",
            "eval/final_distance": "final_distance", "eval/action_jitter": "action_jitter",

@@ -61,7 +61,7 @@ def section(results: Path) -> str:
         table = results / f"{name}.csv"
         if table.is_file() and pd.read_csv(table).set_index("method").filter(like="best_ema").loc["td3_caher"].notna().any():
             parts.append(f"**{title}**: best success of the seed-mean curve, smoothed by eq. 20 and raw; minutes of "
-                         f"wall time to reach the smoothed best; final success (last epochs) as an interquartile mean "
+                         f"wall time per seed to reach the smoothed best (a seed of a K-seed process: its time / K); final success (last epochs) as an interquartile mean "
                          f"over seeds. The paper's values in parentheses.\n\n" + compact_table(results / f"{name}.csv"))
             parts.append("Do the paper's claims hold here (from the 95 % intervals over seeds)?\n\n" + claims(results / f"{name}.md"))
     figs = sorted(results.glob("fig02_*.png")) + sorted(results.glob("fig03_*.png"))

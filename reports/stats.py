@@ -59,12 +59,22 @@ class Curves:
         return len(self.seeds)
 
 
+def seed_wall_time_s(df: pd.DataFrame) -> pd.Series:
+    """Each row's wall time per seed: ``wall_time_s`` over the run's ``seeds_per_process``. A seed of a K-seed
+    job (caher.stacked) logs the job's clock, the time of K seeds' work on the job's cores; its share, the
+    job's time / K, is what a run alone on those cores would compare with. Runs logged before the column
+    existed count as one seed per process."""
+    k = df["seeds_per_process"] if "seeds_per_process" in df else pd.Series(1.0, index=df.index)
+    return df["wall_time_s"] / k.where(k >= 1, 1.0).fillna(1.0)
+
+
 def curves(df: pd.DataFrame, cfg: StatsConfig, value: str = "success") -> Curves | None:
     """Seeds of one group (rows of the tidy table) on a common epoch grid: 1..E with E the shortest seed's
     length, so that every statistic averages the same epochs (as openrlbenchmark's rlops trims)."""
     df = df[np.isfinite(df[value])]
     if df.empty:
         return None
+    df = df.assign(wall_time_s=seed_wall_time_s(df))
     piv = {c: df.pivot_table(index="seed", columns="epoch", values=c, aggfunc="mean")
            for c in (value, "env_steps", "wall_time_s")}
     length = piv[value].notna().cumprod(axis=1).sum(axis=1)  # contiguous epochs 1..k per seed

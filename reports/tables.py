@@ -267,7 +267,8 @@ def method_table(df: pd.DataFrame, table: str, cfg: StatsConfig) -> tuple[Table,
     t.notes = [
         f"best EMA = max over epochs of the seed-mean curve smoothed by eq. 20 (β = {cfg.beta}); best raw = max of the "
         f"unsmoothed seed-mean curve (the EMA lags ~{round(1 / (1 - cfg.beta))} epochs, so short runs understate it). "
-        f"Minutes / env steps: first epoch within {cfg.tol} of the best EMA, mean over seeds of wall time. "
+        f"Minutes / env steps: first epoch within {cfg.tol} of the best EMA, mean over seeds of wall time per seed "
+        f"(a seed of a K-seed process: the process's wall time / K). "
         f"Final = mean raw success over the last {cfg.final_window} epochs per seed; IQM and P(ours > it) with "
         f"{cfg.reps}-resample stratified percentile bootstraps over seeds (none with one seed). Paper values in parentheses.",
     ]

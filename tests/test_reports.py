@@ -66,6 +66,11 @@ def test_best_performance_and_learning_time_known_curve():
     assert row["push.time_steps"] == 29 * 5000
     assert row["push.paper_best"] == 1.00 and row["push.paper_time_min"] == 241
     assert row["push.seeds"] == 2 and row["push.epochs"] == 30
+    # the same seeds as one 2-seed process (caher.stacked): both log the process's clock, 120 s per epoch;
+    # the learning time is its share per seed, 60 s per epoch
+    stacked = hand_frame({0: raw, 1: raw}, {0: 120.0, 1: 120.0}).assign(seeds_per_process=2.0)
+    t, _ = tables.method_table(stacked, "table1", CFG)
+    assert t.numbers.set_index("method").loc["td3_caher", "push.time_min"] == pytest.approx(29 * 60 / 60)
 
 
 def _claims(table, **kw):
