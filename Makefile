@@ -70,25 +70,20 @@ JOBS ?= 0
 LAUNCHER ?= local
 # SEEDS_PER_JOB=K: a cell's seeds K at a time in one process (train.seeds_per_process; impl=core cells); empty = the profile's
 SEEDS_PER_JOB ?=
+# DEVICE=cuda|cpu|auto: where the runs train (empty = each preset's, cpu); cuda stacks a cell's seeds unless SEEDS_PER_JOB says
+DEVICE ?=
 SWEEP = $(BIN)/caher-sweep
-SWEEP_ARGS = profile=$(PROFILE) jobs=$(JOBS) launcher=$(LAUNCHER) $(if $(SEEDS_PER_JOB),seeds_per_job=$(SEEDS_PER_JOB)) $(ARGS)
-reproduce-table1: setup
-	$(SWEEP) table1 $(SWEEP_ARGS)
-	$(MAKE) --no-print-directory report PROFILE=$(PROFILE)
-reproduce-table2: setup
-	$(SWEEP) table2 $(SWEEP_ARGS)
-	$(MAKE) --no-print-directory report PROFILE=$(PROFILE)
-sweep-demos: setup
-	$(SWEEP) demos $(SWEEP_ARGS)
-	$(MAKE) --no-print-directory report PROFILE=$(PROFILE)
-sweep-ratio: setup
-	$(SWEEP) ratio $(SWEEP_ARGS)
-	$(MAKE) --no-print-directory report PROFILE=$(PROFILE)
-sweep-lambda: setup
-	$(SWEEP) lambda $(SWEEP_ARGS)
-	$(MAKE) --no-print-directory report PROFILE=$(PROFILE)
-reproduce-all: setup
-	$(SWEEP) all $(SWEEP_ARGS)
+SWEEP_ARGS = profile=$(PROFILE) jobs=$(JOBS) launcher=$(LAUNCHER) $(if $(SEEDS_PER_JOB),seeds_per_job=$(SEEDS_PER_JOB)) \
+	$(if $(DEVICE),device=$(DEVICE)) $(ARGS)
+# Each target is one experiment (experiments/sweeps/<experiment>.yaml), then its report.
+reproduce-table1: EXPERIMENT = table1
+reproduce-table2: EXPERIMENT = table2
+sweep-demos: EXPERIMENT = demos
+sweep-ratio: EXPERIMENT = ratio
+sweep-lambda: EXPERIMENT = lambda
+reproduce-all: EXPERIMENT = all
+reproduce-table1 reproduce-table2 sweep-demos sweep-ratio sweep-lambda reproduce-all: setup
+	$(SWEEP) $(EXPERIMENT) $(SWEEP_ARGS)
 	$(MAKE) --no-print-directory report PROFILE=$(PROFILE)
 
 # Figures and tables from the MLflow store into reports/out/$(PROFILE)/ (see docs/reports.md).

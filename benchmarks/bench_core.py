@@ -216,18 +216,20 @@ def sb3(steps: int, updates: int):
     return ups, tps
 
 
-def ours_epoch(episodes: int, vector_env: str = "auto", precision: str = "fp32") -> dict:
+def ours_epoch(episodes: int, vector_env: str = "auto", precision: str = "fp32", seeds: int = 1) -> dict:
+    """One td3_her epoch of ``episodes`` per seed (``seeds`` > 1: one K-seed job, caher.stacked); its metrics
+    (a K-seed job's: the seeds' means) and wall time."""
     from caher.config import Config
-    from caher.trainer import Trainer
+    from caher.trainer import make_trainer
     import tempfile
 
     cfg = Config(algo="td3_her")
-    cfg.train.epochs, cfg.train.episodes_per_epoch = 1, episodes
+    cfg.train.epochs, cfg.train.episodes_per_epoch, cfg.train.seeds_per_process = 1, episodes, seeds
     cfg.train.progress, cfg.mlflow.enabled = False, True
     cfg.train.vector_env, cfg.agent.precision = vector_env, precision
     d = tempfile.mkdtemp(prefix="caher-bench-")
     cfg.mlflow.tracking_uri = f"sqlite:///{d}/mlruns.db"
-    tr = Trainer(cfg, d)
+    tr = make_trainer(cfg, d)
     t = time.perf_counter()
     m = tr.run()
     m["epoch_wall_s"] = time.perf_counter() - t

@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -33,6 +32,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from bench_core import ours_epoch  # noqa: E402  (one epoch, one seed or a K-seed job)
 from caher.config import TrainConfig  # noqa: E402
 
 CHUNK = TrainConfig().updates_per_cycle
@@ -130,24 +130,6 @@ def seed_update_ms(ks, variants, threads: int, n: int, rounds: int = 5, sb3: boo
     return {key: float(np.median(v)) for key, v in times.items()}
 
 
-def stacked_epoch(k: int, precision: str, episodes: int = 100) -> dict:
-    """One epoch of a K-seed td3_her job (worker processes, automatic threads); its metrics and wall time."""
-    from caher.config import Config
-    from caher.stacked import StackedTrainer
-
-    cfg = Config(algo="td3_her")
-    cfg.train.epochs, cfg.train.episodes_per_epoch, cfg.train.seeds_per_process = 1, episodes, k
-    cfg.train.progress, cfg.mlflow.enabled = False, True
-    cfg.agent.precision = precision
-    d = tempfile.mkdtemp(prefix="caher-bench-seeds-")
-    cfg.mlflow.tracking_uri = f"sqlite:///{d}/mlruns.db"
-    tr = StackedTrainer(cfg, d)
-    t = time.perf_counter()
-    m = tr.run()
-    m["epoch_wall_s"] = time.perf_counter() - t
-    return m
-
-
 def table(ms: dict, ks, variants) -> list[str]:
     rows = [f"{'K':>3}  " + "  ".join(f"{v:>22}" for v in variants)]
     for k in ks:
@@ -186,7 +168,7 @@ def main() -> None:
             print(line)
     if a.epoch:
         k, prec = int(a.epoch[0]), a.epoch[1]
-        m = stacked_epoch(k, prec, 10 if a.quick else 100)
+        m = ours_epoch(10 if a.quick else 100, precision=prec, seeds=k)
         split = {key.split("/")[1]: m[key] for key in m if key.startswith("time/")}
         print(f"epoch of a K={k} {prec} job: {m['epoch_wall_s']:.1f}s, {m['epoch_wall_s'] / k:.1f}s per seed  "
               + "  ".join(f"{key} {v:.1f}s" for key, v in split.items()), flush=True)

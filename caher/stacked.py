@@ -22,23 +22,21 @@ import copy
 import glob
 import json
 import logging
-import os
 from pathlib import Path
 
 import numpy as np
 import torch
 
 from . import checkpoint
-from .agent import _adam, actor_loss, bc_loss, resolve_device, td_target
+from .agent import _adam, actor_loss, bc_loss, td_target
 from .algos import OffPolicy
 from .buffers import to_torch
 from .collect import ProcessEpisodeBatch, StackedNumpyPolicy, explore_seed, run_episodes
 from .config import Config
-from .envs import TASKS, EnvSpec, EpisodeBatch, episode_batch, make_env, resolve_vector_mode, reward_fn
+from .envs import EpisodeBatch, episode_batch, resolve_vector_mode
 from .networks import StackedActor, StackedCritics
-from .tracking import Tracker
-from .trainer import (CKPT, Divergence, Progress, SeedRun, Stopwatch, StopSignal, ThreadTuner, eval_seed, guard_finite,
-                      load_demos, train_seed)
+from .trainer import (CKPT, Divergence, Progress, SeedRun, Stopwatch, StopSignal, eval_seed, guard_finite,
+                      load_demos, outcome, process_setup, train_seed)
 
 log = logging.getLogger("caher")
 
@@ -337,52 +335,9 @@ class SeedStack:
                 for j, algo in enumerate(self.algos)]
 
 
-# -- MLflow: K runs open at once ---------------------------------------------------------------------------
-class _OwnRun:
-    """The three fluent MLflow calls ``Tracker`` makes (``start_run``, ``log_params``, ``end_run``), made by the
-    client on the tracker's own run; everything else is the ``mlflow`` module's."""
-
-    def __init__(self, mlflow, tracker: Tracker):
-        self._mlflow, self._tracker = mlflow, tracker
-
-    def __getattr__(self, name):
-        return getattr(self._mlflow, name)
-
-    def start_run(self, run_id: str | None = None, experiment_id: str | None = None, run_name: str | None = None,
-                  tags: dict | None = None):
-        client = self._tracker.client
-        if run_id:
-            client.update_run(run_id, status="RUNNING")
-            return client.get_run(run_id)
-        from mlflow.tracking.context.registry import resolve_tags  # the tags a fluent start adds: user, source, git
-
-        return client.create_run(experiment_id, tags=resolve_tags(tags or {}), run_name=run_name)
-
-    def log_params(self, params: dict) -> None:
-        from mlflow.entities import Param
-
-        self._tracker.client.log_batch(self._tracker.run_id, params=[Param(k, str(v)) for k, v in params.items()],
-                                       synchronous=True)
-
-    def end_run(self, status: str = "FINISHED") -> None:
-        self._tracker.client.set_terminated(self._tracker.run_id, status)
-
-
-class SeedTracker(Tracker):
-    """One of K MLflow runs open at once in one process. MLflow's fluent API keeps one active run per
-    process (``mlflow.start_run`` refuses a second), so this tracker's starts, params and ends go through
-    the client by run id (``_OwnRun``); all else is ``Tracker``'s."""
-
-    def __init__(self, *args, **kwargs):
-        super().__init__(*args, **kwargs)
-        if self.enabled:
-            self.mlflow = _OwnRun(self.mlflow, self)
-
-
+# -- one seed's run (its own MLflow run: caher.tracking.Tracker holds it by run id, so K are open at once) --
 class Seat(SeedRun):
     """One seed of a K-seed job: a ``SeedRun`` whose checkpoint was read before any run was opened."""
-
-    tracker_cls = SeedTracker
 
     def __init__(self, cfg: Config, run_dir: Path, algo: OffPolicy, device, demo_ident: dict, tuner):
         self.cfg, self.run_dir, self.algo, self.device = cfg, Path(run_dir), algo, device
@@ -408,17 +363,8 @@ class StackedTrainer:
         self.job_dir = str(run_dir)
         self.seeds = [cfg.seed + i for i in range(self.k)]
         self.dirs = [seed_dir(self.job_dir, s) for s in self.seeds]
-        self.tuner = None
-        if t.torch_threads > 0:
-            torch.set_num_threads(t.torch_threads)
-        else:
-            self.tuner = ThreadTuner(min(os.cpu_count() or 1, 2))
-        self.device = resolve_device(cfg.device)
         cks = self._read_checkpoints() if resume else [None] * self.k  # refused before anything is written
-        env_id = cfg.task.env_id or TASKS.get(cfg.task.name)
-        probe = make_env(env_id, cfg.task.max_episode_steps)
-        self.spec = EnvSpec.of(probe)
-        self.reward_fn = reward_fn(probe)
+        self.tuner, self.device, env_id, self.spec, self.reward_fn = process_setup(cfg)
         self.n_envs = max(1, min(t.n_envs, t.episodes_per_epoch))
         demos, demo_ident = load_demos(cfg, self.spec)  # once, for every seed
         self.seats: list[Seat] = []
@@ -535,10 +481,6 @@ class StackedTrainer:
                 raise Divergence("a network parameter is not finite: the run diverged; lower the learning rates or "
                                  "check the inputs")
 
-    def _status_all(self, status: str, reason: str = "") -> None:
-        for seat in self.seats:
-            seat._write_status(status, reason)
-
     def run(self) -> dict:
         """Epochs until ``train.epochs`` or a stop signal, as ``Trainer.run``; returns the seeds' mean last metrics
         (``per_seed``: each seed's)."""
@@ -547,9 +489,9 @@ class StackedTrainer:
 
         bar = tqdm(total=(t.epochs - p.epoch) * t.episodes_per_epoch, disable=not t.progress, unit="ep", dynamic_ncols=True,
                    mininterval=1.0, desc=f"{self.cfg.algo}/{self.cfg.task.name} x{self.k}")
-        last, status = [], "FAILED"
+        last = []
         try:
-            with self.stop:
+            with outcome(self.seats, self.stop, self.job_dir), self.stop:
                 while p.epoch < t.epochs and not self.stop.requested:
                     epoch, watch = p.epoch + 1, Stopwatch()
                     train_success, upd = self.collect_and_update(watch, bar)
@@ -573,34 +515,9 @@ class StackedTrainer:
                     sr = [m["eval/success_rate"] for m in last]
                     bar.write(f"epoch {epoch}/{t.epochs}  eval {' '.join(f'{x:.2f}' for x in sr)} (seeds {self.seeds[0]}.."
                               f"{self.seeds[-1]})  steps {p.env_steps} per seed  {p.wall_time_s:.0f}s")
-            if self.stop.requested:
-                status = "KILLED"
-                self._status_all("PREEMPTED", reason=f"stopped by {self.stop.signame} after epoch {p.epoch}")
-                for seat in self.seats:
-                    seat.tracker.set_tags({"caher.stopped_by": self.stop.signame})
-                log.warning("%s: stopped after epoch %d; resume with resume=%s", self.stop.signame, p.epoch, self.job_dir)
-            else:
-                for seat in self.seats:
-                    seat.tracker.log_artifact(seat.run_dir / "config.yaml")
-                    if (seat.run_dir / "eval_last.npz").exists():
-                        seat.tracker.log_artifact(seat.run_dir / "eval_last.npz")
-                status = "FINISHED"
-                self._status_all(status)
-        except KeyboardInterrupt:
-            status = "KILLED"
-            self._status_all(status)
-            raise
-        except Exception as e:
-            reason = f"{type(e).__name__}: {e}"[:500]
-            self._status_all(status, reason=reason)
-            for seat in self.seats:
-                seat.tracker.set_tags({"caher.failure": reason})
-            raise
         finally:
             bar.close()
             self.envs.close()
-            for seat in self.seats:
-                seat.tracker.end(status)
         if not last:
             return {}
         out = {k: float(np.mean([m[k] for m in last])) for k in last[0] if all(k in m for m in last)}

@@ -316,7 +316,6 @@ class Tracker:
         logging.getLogger("alembic").setLevel(logging.WARNING)
         import mlflow
 
-        self.mlflow = mlflow
         mlflow.set_tracking_uri(tracking_uri)
         try:
             with _store_lock(tracking_uri):
@@ -335,11 +334,16 @@ class Tracker:
     def start(self, run_id: str | None = None, run_name: str | None = None, tags: dict | None = None) -> str | None:
         if not self.enabled:
             return None
+        # Through the client by run id, never MLflow's fluent "active run": a process may hold several runs
+        # at once (caher.stacked: one per seed), and the fluent API keeps one per process.
         try:
             if run_id:
-                run = _retry(self.mlflow.start_run, run_id=run_id)
+                _retry(self.client.update_run, run_id, status="RUNNING")
+                run = _retry(self.client.get_run, run_id)
             else:
-                run = _retry(self.mlflow.start_run, experiment_id=self.experiment_id, run_name=run_name, tags=tags)
+                from mlflow.tracking.context.registry import resolve_tags  # what a fluent start adds: user, source, git
+
+                run = _retry(self.client.create_run, self.experiment_id, tags=resolve_tags(tags or {}), run_name=run_name)
         except Exception as e:
             raise TrackingError(f"cannot {'resume' if run_id else 'start'} the MLflow run in {redact(self.uri)!r} "
                                 f"({_first_line(e)}): fix mlflow.tracking_uri or use mlflow.enabled=false") from None
@@ -360,8 +364,11 @@ class Tracker:
         existing = _retry(self.client.get_run, self.run_id).data.params
         new = {k: v[:6000] for k, v in flat.items() if k not in existing}
         items = list(new.items())
+        from mlflow.entities import Param
+
         for i in range(0, len(items), 90):
-            _retry(self.mlflow.log_params, dict(items[i:i + 90]))
+            _retry(self.client.log_batch, self.run_id, params=[Param(k, str(v)) for k, v in items[i:i + 90]],
+                   synchronous=True)
 
     # -- records that may wait in the spool -----------------------------------------------------
     def log_metrics(self, metrics: dict[str, float], step: int) -> None:
@@ -402,10 +409,7 @@ class Tracker:
         if self.spool is not None:
             self._flush()
         try:
-            try:
-                self.mlflow.end_run(status=status)  # leaves the active-run stack even when the request fails
-            except Exception:
-                _retry(self.client.set_terminated, self.run_id, status)
+            _retry(self.client.set_terminated, self.run_id, status)
         except Exception as e:
             if self.spool is None:
                 raise

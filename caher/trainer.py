@@ -142,11 +142,9 @@ class SeedRun:
     process. Attributes the methods read: ``cfg``, ``run_dir``, ``algo``, ``rng``, ``progress``,
     ``device``, ``demo_ident``, ``tuner``."""
 
-    tracker_cls = Tracker
-
     def _open(self, cfg: Config, env_id: str, resume: bool) -> None:
         """The MLflow run (new, or the resumed run's own) and, on resume, the checkpoint's state."""
-        self.tracker = self.tracker_cls(cfg.mlflow.enabled, cfg.mlflow.tracking_uri, cfg.mlflow.experiment, spool_dir=self.run_dir)
+        self.tracker = Tracker(cfg.mlflow.enabled, cfg.mlflow.tracking_uri, cfg.mlflow.experiment, spool_dir=self.run_dir)
         run_id, self.pending = None, None
         if resume:
             run_id = self._restore()
@@ -180,7 +178,7 @@ class SeedRun:
         m, epoch = self.pending, self.progress.epoch
         if not m or not self.tracker.enabled:
             return
-        steps = {x.step for x in self.tracker.mlflow.tracking.MlflowClient().get_metric_history(self.tracker.run_id, "env_steps")}
+        steps = {x.step for x in self.tracker.client.get_metric_history(self.tracker.run_id, "env_steps")}
         if epoch not in steps:
             self.tracker.log_metrics(m, step=epoch)
 
@@ -249,21 +247,67 @@ class SeedRun:
             self._write_status("RUNNING")
 
 
+@contextmanager
+def outcome(seats: list[SeedRun], stop: "StopSignal", resume_at: Path):
+    """How a run ends, for each of its seeds (one in ``Trainer.run``, K in ``caher.stacked.StackedTrainer.run``):
+    FINISHED, with the config and the last eval states as artifacts; PREEMPTED after a stop signal
+    (resumable from the last checkpoint, tag ``caher.stopped_by``); KILLED by Ctrl-C; FAILED with the reason
+    (tag ``caher.failure``). Each seed's ``status.json`` says which, and its MLflow run ends with it."""
+    status = "FAILED"
+    try:
+        yield
+        if stop.requested:
+            status = "KILLED"
+            for s in seats:
+                s._write_status("PREEMPTED", reason=f"stopped by {stop.signame} after epoch {s.progress.epoch}")
+                s.tracker.set_tags({"caher.stopped_by": stop.signame})
+            log.warning("%s: stopped after epoch %d; resume with resume=%s", stop.signame, seats[0].progress.epoch, resume_at)
+        else:
+            for s in seats:
+                s.tracker.log_artifact(s.run_dir / "config.yaml")
+                if (s.run_dir / "eval_last.npz").exists():
+                    s.tracker.log_artifact(s.run_dir / "eval_last.npz")
+            status = "FINISHED"
+            for s in seats:
+                s._write_status(status)
+    except KeyboardInterrupt:
+        status = "KILLED"
+        for s in seats:
+            s._write_status(status)
+        raise
+    except Exception as e:
+        reason = f"{type(e).__name__}: {e}"[:500]
+        for s in seats:
+            s._write_status(status, reason=reason)
+            s.tracker.set_tags({"caher.failure": reason})
+        raise
+    finally:
+        for s in seats:
+            s.tracker.end(status)
+
+
+def process_setup(cfg: Config):
+    """What a training process sets up before its agents, for one seed (``Trainer``) or K (caher.stacked):
+    torch threads (``train.torch_threads``; 0: a ``ThreadTuner`` that measures 1 against 2), the device, and
+    the task's env id, spec and reward function, read from one probe env. Returns (tuner or None, device,
+    env_id, spec, reward_fn)."""
+    tuner = None
+    if cfg.train.torch_threads > 0:
+        torch.set_num_threads(cfg.train.torch_threads)
+    else:
+        tuner = ThreadTuner(min(os.cpu_count() or 1, 2))
+    device = resolve_device(cfg.device)
+    env_id = cfg.task.env_id or TASKS.get(cfg.task.name)
+    probe = make_env(env_id, cfg.task.max_episode_steps)
+    return tuner, device, env_id, EnvSpec.of(probe), reward_fn(probe)
+
+
 class Trainer(SeedRun):
     def __init__(self, cfg: Config, run_dir: str | Path, resume: bool = False):
         self.cfg, self.run_dir = cfg, Path(run_dir)
         self.run_dir.mkdir(parents=True, exist_ok=True)
         t = cfg.train
-        self.tuner = None
-        if t.torch_threads > 0:
-            torch.set_num_threads(t.torch_threads)
-        else:
-            self.tuner = ThreadTuner(min(os.cpu_count() or 1, 2))
-        self.device = resolve_device(cfg.device)
-        env_id = cfg.task.env_id or TASKS.get(cfg.task.name)
-        probe = make_env(env_id, cfg.task.max_episode_steps)
-        self.spec = EnvSpec.of(probe)
-        self.reward_fn = reward_fn(probe)
+        self.tuner, self.device, env_id, self.spec, self.reward_fn = process_setup(cfg)
         self.n_envs = max(1, min(t.n_envs, t.episodes_per_epoch))
         demos, self.demo_ident = load_demos(cfg, self.spec)
         self.algo = algos.build(cfg, self.spec, self.reward_fn, self.device, demos)
@@ -355,9 +399,9 @@ class Trainer(SeedRun):
 
         bar = tqdm(total=(t.epochs - p.epoch) * t.episodes_per_epoch, disable=not t.progress, unit="ep",
                    dynamic_ncols=True, mininterval=1.0, desc=f"{self.cfg.algo}/{self.cfg.task.name}")
-        last, status = {}, "FAILED"
+        last = {}
         try:
-            with self.stop:
+            with outcome([self], self.stop, self.run_dir), self.stop:
                 while p.epoch < t.epochs and not self.stop.requested:
                     epoch, watch = p.epoch + 1, Stopwatch()
                     train_success, upd = self.collect_and_update(watch, bar)
@@ -376,30 +420,9 @@ class Trainer(SeedRun):
                     bar.set_postfix(epoch=epoch, success=f"{last['eval/success_rate']:.2f}", ema=f"{p.ema:.2f}")
                     bar.write(f"epoch {epoch}/{t.epochs}  eval {last['eval/success_rate']:.2f} (ema {p.ema:.2f})  "
                               f"train {last['train/success_rate']:.2f}  steps {p.env_steps}  {p.wall_time_s:.0f}s")
-            if self.stop.requested:
-                status = "KILLED"
-                self._write_status("PREEMPTED", reason=f"stopped by {self.stop.signame} after epoch {p.epoch}")
-                self.tracker.set_tags({"caher.stopped_by": self.stop.signame})
-                log.warning("%s: stopped after epoch %d; resume with resume=%s", self.stop.signame, p.epoch, self.run_dir)
-            else:
-                self.tracker.log_artifact(self.run_dir / "config.yaml")
-                if (self.run_dir / "eval_last.npz").exists():
-                    self.tracker.log_artifact(self.run_dir / "eval_last.npz")
-                status = "FINISHED"
-                self._write_status(status)
-        except KeyboardInterrupt:
-            status = "KILLED"
-            self._write_status(status)
-            raise
-        except Exception as e:
-            reason = f"{type(e).__name__}: {e}"[:500]
-            self._write_status(status, reason=reason)
-            self.tracker.set_tags({"caher.failure": reason})
-            raise
         finally:
             bar.close()
             self.close_envs()
-            self.tracker.end(status)
         return last
 
 

@@ -101,22 +101,12 @@ def test_corrupt_checkpoint_gives_one_clear_line(tmp_path):
     assert (run_dir / "policy.pt").is_file()  # nothing saved is lost
 
 
-@pytest.fixture(scope="module")
-def small_demos(tmp_path_factory):
-    from caher.demos import generate, save
-
-    path = tmp_path_factory.mktemp("demos") / "push-6.npz"
-    eps, meta = generate("push", "high", 6, seed=11)
-    save(path, eps, meta)
-    return path
-
-
-def test_td3_caher_with_demos_logs_dataset_identity(tmp_path, small_demos):
+def test_td3_caher_with_demos_logs_dataset_identity(tmp_path, demos):
     from caher.demos import dataset_hash
 
-    cli(["algo=td3_caher", "task=push", f"demos.path={small_demos}", *TINY, f"hydra.run.dir={tmp_path}/run"], tmp_path)
+    cli(["algo=td3_caher", "task=push", f"demos.path={demos}", *TINY, f"hydra.run.dir={tmp_path}/run"], tmp_path)
     df = runs(tmp_path)
-    assert df["params.demos.sha256"][0] == dataset_hash(small_demos)
+    assert df["params.demos.sha256"][0] == dataset_hash(demos)
     assert float(df["params.demos.success_rate"][0]) == 1.0
     assert df["params.caher.curiosity"][0] == "True" and df["params.caher.lambda_h"][0] == "0.5"
     # one density refit in the epoch (Algorithm 1, line 27), timed inside the epoch's refit lap
@@ -160,7 +150,7 @@ def test_logged_success_ema_is_the_ema_of_the_logged_success_curve(tmp_path, mon
     assert logged("eval/success_rate_ema") == pytest.approx([0.25, 0.4, 0.28], abs=1e-12)
 
 
-def test_td3_caher_bc_is_td3_caher_plus_filtered_bc_and_logs_it(tmp_path, small_demos):
+def test_td3_caher_bc_is_td3_caher_plus_filtered_bc_and_logs_it(tmp_path, demos):
     from omegaconf import OmegaConf
 
     from caher.tracking import flatten
@@ -171,22 +161,22 @@ def test_td3_caher_bc_is_td3_caher_plus_filtered_bc_and_logs_it(tmp_path, small_
     base, bc = (flatten(OmegaConf.to_container(OmegaConf.structured(c))) for c in (cfg_base, cfg_bc))
     assert {k for k in base if base[k] != bc[k]} == {"algo", "actor.bc_weight"}  # random_eps = 0 in both
     assert cfg_bc.actor.bc_weight > 0 and cfg_bc.agent.random_eps == 0 and cfg_bc.actor.bc_qfilter
-    cfg = compose(["algo=td3_caher_bc", "task=push", f"demos.path={small_demos}", *TINY, "mlflow.enabled=false"])
+    cfg = compose(["algo=td3_caher_bc", "task=push", f"demos.path={demos}", *TINY, "mlflow.enabled=false"])
     tr = Trainer(cfg, tmp_path)
     tr.run()
     assert np.isfinite(tr.history[0]["train/bc_loss"])
 
 
-def test_bad_ratio_and_wrong_task_demos_fail_clearly(tmp_path, small_demos):
-    p = cli(["algo=td3_caher", "task=push", f"demos.path={small_demos}", "demos.ratio=one-to-one", *TINY,
+def test_bad_ratio_and_wrong_task_demos_fail_clearly(tmp_path, demos):
+    p = cli(["algo=td3_caher", "task=push", f"demos.path={demos}", "demos.ratio=one-to-one", *TINY,
              f"hydra.run.dir={tmp_path}/r1"], tmp_path, check=False)
     assert p.returncode == 2 and "demos.ratio" in p.stderr and "Traceback" not in p.stderr
-    p = cli(["algo=td3_caher", "task=pick_and_place", f"demos.path={small_demos}", *TINY, f"hydra.run.dir={tmp_path}/r2"],
+    p = cli(["algo=td3_caher", "task=pick_and_place", f"demos.path={demos}", *TINY, f"hydra.run.dir={tmp_path}/r2"],
             tmp_path, check=False)
     assert p.returncode == 2 and "FetchPush-v4" in p.stderr and "Traceback" not in p.stderr
 
 
-def test_td3_caher_resumes_with_curiosity_state(tmp_path, small_demos):
+def test_td3_caher_resumes_with_curiosity_state(tmp_path, demos):
     """The resumed prioritiser is the saved one: its rebuilt density model scores every stored agent and demo
     trajectory as the run's model did at its refit (the saved log densities), and its sampling probabilities
     are the joint dense ranks of those densities (eq. 9-10) renormalised per part."""
@@ -201,7 +191,7 @@ def test_td3_caher_resumes_with_curiosity_state(tmp_path, small_demos):
     from omegaconf import OmegaConf
 
     run_dir = tmp_path / "run"
-    cli(["algo=td3_caher", "task=push", f"demos.path={small_demos}", *TINY, f"hydra.run.dir={run_dir}"], tmp_path)
+    cli(["algo=td3_caher", "task=push", f"demos.path={demos}", *TINY, f"hydra.run.dir={run_dir}"], tmp_path)
     saved = checkpoint.load(run_dir / "checkpoint.pt")["algo"]
     cfg = OmegaConf.to_object(load_saved(run_dir / "config.yaml"))
     env = make_env(cfg.task.env_id)
