@@ -6,6 +6,7 @@ Usage (``key=value`` options after the experiment)::
     caher-sweep all profile=smoke                         # every experiment, CI-sized
     caher-sweep ratio profile=paper launcher=slurm        # on a SLURM cluster through submitit
     caher-sweep table1 profile=quick dry_run=true         # print the plan only
+    caher-sweep table1 profile=paper device=cuda          # on a GPU: each cell's seeds in one process
 
 An experiment (``experiments/sweeps/<name>.yaml``) is data: the methods, the tasks and the grid axes
 (override keys and their values). A profile (``experiments/sweeps/profiles/<name>.yaml``) holds the
@@ -45,7 +46,8 @@ VOLATILE = ("run_dir", "resume", "device", "mlflow", "sweep", "train.progress", 
 OPTIONS = {"profile": "quick", "defs_dir": None, "jobs": "0", "launcher": "local", "runs_dir": "runs", "data_dir": None,
            "tracking_uri": "sqlite:///mlruns.db", "rerun_changed": "false", "dry_run": "false",
            "slurm_partition": None, "slurm_time_min": "720",
-           "only": None, "seeds_per_job": None}
+           "only": None, "seeds_per_job": None, "device": None}
+DEVICES = ("cpu", "cuda", "auto")
 
 
 class SweepError(Exception):
@@ -106,6 +108,7 @@ class Run:
     state: str = "start"  # finished | resume | start | restart | changed
     done_epochs: int = 0
     why: str = ""
+    device: str | None = None  # the sweep's device= option (where it runs: not part of the cell)
 
     @property
     def key(self) -> str:
@@ -257,7 +260,7 @@ def command(r: Run | Job, profile: str, threads: int, tracking_uri: str, data_di
     r, k = job.first, len(job.runs)
     base = [sys.executable, "-m", "experiments.train"]
     common = ["train.progress=false", f"train.torch_threads={threads}", "hydra.output_subdir=null",
-              f"hydra.run.dir={r.run_dir if k == 1 else r.run_dir.parent}"]
+              f"hydra.run.dir={r.run_dir if k == 1 else r.run_dir.parent}", *([f"device={r.device}"] if r.device else [])]
     if resume or (r.state == "resume" and not fresh):
         return [*base, f"resume={r.run_dir}", f"train.epochs={r.epochs}", *common]
     run_dir = str(r.run_dir) if k == 1 else f"'{r.run_dir.parent}/s{{seed}}'"
@@ -451,7 +454,9 @@ def print_plan(runs: list[Run], experiments: list[str], profile_name: str, profi
           f"stacked-seed jobs of up to {seeds_per_job} seeds; seeds_per_job=1 runs one seed per process)" if stacked
           else f" (one seed per process{'; seeds_per_job stacks only impl=core cells' if seeds_per_job > 1 else ''})"))
     est = estimate_s(procs, profile, jobs)
-    print(f"  launcher {launcher}, {jobs} at a time; estimated {est / 60:.0f} min for {len(todo)} runs")
+    dev = next((r.device for r in runs if r.device), None)
+    print(f"  launcher {launcher}, {jobs} at a time{f', device={dev}' if dev else ''}; estimated {est / 60:.0f} min for "
+          f"{len(todo)} runs{' (from CPU epoch times)' if dev == 'cuda' else ''}")
     return procs
 
 
@@ -577,7 +582,22 @@ def run_sweep(argv: list[str]) -> list[dict]:
             raise SweepError(f"only={o['only']}: {', '.join(sorted(unknown))} not in this sweep; use some of "
                              f"{', '.join(sorted({r.algo for r in runs}))}")
         runs = [r for r in runs if r.algo in keep]
-    spj = o["seeds_per_job"] if o["seeds_per_job"] is not None else profile.get("seeds_per_job", 1)
+    device = o["device"]
+    if device is not None:
+        if device not in DEVICES:
+            raise SweepError(f"device={device}: use one of {', '.join(DEVICES)}")
+        if device == "cuda" and o["launcher"] == "local" and o["dry_run"].lower() not in ("1", "true", "yes"):
+            import torch
+
+            if not torch.cuda.is_available():
+                raise SweepError("device=cuda but torch sees no CUDA device here: use device=cpu, or run on a GPU "
+                                 "machine (launcher=slurm sends the runs to the cluster's)")
+        for r in runs:
+            r.device = device
+    # A GPU runs a cell's seeds best stacked (one small network leaves most of it idle, docs/stacked.md):
+    # with device=cuda a cell's seeds are one process unless seeds_per_job says otherwise.
+    spj = (o["seeds_per_job"] if o["seeds_per_job"] is not None
+           else len(profile["seeds"]) if device == "cuda" else profile.get("seeds_per_job", 1))
     try:
         seeds_per_job = int(spj)
     except ValueError:

@@ -137,6 +137,7 @@ def test_cells_shared_by_table1_and_table2_are_planned_once(tmp_path, capsys):
     (["table1", "profile=fast"], "unknown profile 'fast': use one of curves, curves_k3, paper, quick, smoke"),
     (["table1", "profile=smoke", "launcher=ray"], "unknown launcher 'ray': use one of local, slurm, submitit_local"),
     (["table1", "profil=smoke"], "unknown option 'profil=smoke'"),
+    (["table1", "profile=smoke", "device=gpu"], "device=gpu: use one of cpu, cuda, auto"),
 ])
 def test_bad_input_is_one_line_listing_the_valid_choices(tmp_path, args, needle):
     p = sweep_cli(tmp_path, *args, check=False)
@@ -220,6 +221,32 @@ def test_seeds_per_job_trains_a_cells_seeds_in_one_process_and_resumes_the_job_a
     client = mlflow.tracking.MlflowClient()
     for run_id in df2["run_id"]:
         assert sorted(m.step for m in client.get_metric_history(run_id, "env_steps")) == [1, 2]
+
+
+def test_device_cuda_stacks_a_cells_seeds_and_reaches_every_command(tmp_path, capsys):
+    """device=cuda: a cell's seeds in one process by default (seeds_per_job says otherwise), device= on the start
+    and on the resume command; no device= leaves the profile's grouping and the commands as they were."""
+    sweep.run_sweep(["table1", "profile=paper", "device=cuda", f"runs_dir={tmp_path}/runs", "dry_run=true"])
+    out = capsys.readouterr().out
+    assert "30 runs in 6 stacked-seed jobs of up to 5 seeds" in out and "device=cuda" in out
+    sweep.run_sweep(["table1", "profile=paper", "device=cuda", "seeds_per_job=1", f"runs_dir={tmp_path}/runs", "dry_run=true"])
+    assert "50 processes for 50 runs (one seed per process)" in capsys.readouterr().out
+    sweep.run_sweep(["table1", "profile=paper", f"runs_dir={tmp_path}/runs", "dry_run=true"])
+    assert "device" not in capsys.readouterr().out
+    r = sweep.plan_runs(["table1"], "paper", tmp_path / "runs")[0]
+    assert not any(a.startswith("device=") for a in sweep.command(r, "paper", 1, "sqlite:///m.db", None, None, fresh=True))
+    r.device = "cuda"
+    for how in ({"fresh": True}, {"resume": True}):
+        assert "device=cuda" in sweep.command(r, "paper", 1, "sqlite:///m.db", None, None, **how)
+
+
+def test_device_cuda_without_a_gpu_is_one_line(tmp_path):
+    import torch
+
+    if torch.cuda.is_available():
+        pytest.skip("this machine has a GPU")
+    p = sweep_cli(tmp_path, "table1", "profile=smoke", "device=cuda", check=False)
+    assert p.returncode == 2 and "device=cuda but torch sees no CUDA device here" in p.stderr and "Traceback" not in p.stderr
 
 
 def test_seeds_per_job_bad_value_is_one_line(tmp_path):
