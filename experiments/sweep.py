@@ -540,6 +540,11 @@ def _log_name(r: Run | Job) -> str:
 
 
 # -- the command line ------------------------------------------------------------------------
+def flag(value: str) -> bool:
+    """A yes/no option's value (rerun_changed=, dry_run=)."""
+    return value.lower() in ("1", "true", "yes")
+
+
 def parse(argv: list[str]) -> tuple[list[str], dict[str, str]]:
     if not argv or "=" in argv[0] or argv[0].startswith("-"):
         raise SweepError(f"name an experiment first: caher-sweep <{'|'.join(names('experiment'))}|all> profile=... "
@@ -573,7 +578,7 @@ def run_sweep(argv: list[str]) -> list[dict]:
     if jobs < 1:
         raise SweepError(f"jobs={jobs}: use jobs=N with N >= 1 (0 = one per core)")
     data_dir = o["data_dir"] or os.environ.get("CAHER_DATA", "data")
-    rerun_changed = o["rerun_changed"].lower() in ("1", "true", "yes")
+    rerun_changed, dry_run = flag(o["rerun_changed"]), flag(o["dry_run"])
     runs = plan_runs(experiments, o["profile"], o["runs_dir"], data_dir)
     if o["only"]:  # a subset of the methods, e.g. only=ddpgfd,gail to rerun two of them
         keep = set(o["only"].split(","))
@@ -586,7 +591,7 @@ def run_sweep(argv: list[str]) -> list[dict]:
     if device is not None:
         if device not in DEVICES:
             raise SweepError(f"device={device}: use one of {', '.join(DEVICES)}")
-        if device == "cuda" and o["launcher"] == "local" and o["dry_run"].lower() not in ("1", "true", "yes"):
+        if device == "cuda" and o["launcher"] == "local" and not dry_run:
             import torch
 
             if not torch.cuda.is_available():
@@ -606,7 +611,7 @@ def run_sweep(argv: list[str]) -> list[dict]:
         raise SweepError(f"seeds_per_job={spj}: use a whole number >= 1 (1 = one seed per process; e.g. 3 trains "
                          "a cell's 3 seeds in one process)")
     todo = print_plan(runs, experiments, o["profile"], profile, jobs, o["launcher"], rerun_changed, seeds_per_job)
-    if o["dry_run"].lower() in ("1", "true", "yes") or not todo:
+    if dry_run or not todo:
         return []
     init_store(o["tracking_uri"], f"caher-{o['profile']}")
     demo_paths = prepare_demos([r for job in todo for r in job.runs], profile, data_dir, workers=os.cpu_count() or 1)

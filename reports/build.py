@@ -63,8 +63,9 @@ def missing(experiment: str, profile: str, what: str) -> str:
 
 
 def provenance(df: pd.DataFrame, info: dict) -> dict:
-    runs = df.assign(wall_seed=seed_wall_time_s(df)).groupby("run_id").agg(wall=("wall_seed", "max"), commit=("git_commit", "first"), dirty=("git_dirty", "first"),
-                                    seed=("seed", "first"), epochs=("epoch", "max"))
+    runs = df.assign(wall_seed=seed_wall_time_s(df)).groupby("run_id").agg(
+        wall=("wall_seed", "max"), commit=("git_commit", "first"), dirty=("git_dirty", "first"), seed=("seed", "first"),
+        epochs=("epoch", "max"))
     commits = runs.groupby("commit").size().sort_values(ascending=False)
     from caher.tracking import git_state
 
