@@ -4,6 +4,8 @@
   through but the method cannot run: a ratio of ``0:0``, ``policy_delay=0``, ``lambda_h=2``...);
 * :func:`check_tracking` — an ``http(s)://`` tracking URI that refuses connections or stays silent for
   15 s (MLflow's own client would retry for minutes), or an ``sqlite:///`` file in a folder that does not exist;
+* :func:`check_hardware` — ``agent.precision=bf16`` on a CPU without bf16 matrix units (emulated there,
+  about 20x slower: :mod:`caher.hardware`);
 * :func:`check_resume` — a resumed run's override of a key that resume does not change, whose value
   differs from the run's saved one (today it would be silently ignored).
 """
@@ -58,6 +60,18 @@ def validate(cfg: Config) -> None:
     if learner == Learner.ppo and cfg.impl != "gail":
         raise ValueError(f"agent.learner=ppo is only implemented by impl=gail (got impl={cfg.impl}): use algo=gail, "
                          "or agent.learner=td3 or ddpg with this algo")
+
+
+def check_hardware(cfg: Config) -> None:
+    """Refuse what this machine would run far slower than asked: bf16 on a CPU that emulates it."""
+    from .hardware import check_precision
+
+    device = getattr(cfg.device, "value", cfg.device)
+    if device == "auto":
+        import torch
+
+        device = "cuda" if torch.cuda.is_available() else "cpu"
+    check_precision(cfg.agent.precision, device)
 
 
 def check_tracking(uri: str, timeout: float = 5.0, tries: int = 3) -> None:

@@ -46,8 +46,9 @@ VOLATILE = ("run_dir", "resume", "device", "mlflow", "sweep", "train.progress", 
 OPTIONS = {"profile": "quick", "defs_dir": None, "jobs": "0", "launcher": "local", "runs_dir": "runs", "data_dir": None,
            "tracking_uri": "sqlite:///mlruns.db", "rerun_changed": "false", "dry_run": "false",
            "slurm_partition": None, "slurm_time_min": "720",
-           "only": None, "seeds_per_job": None, "device": None}
+           "only": None, "seeds_per_job": None, "device": None, "precision": None}
 DEVICES = ("cpu", "cuda", "auto")
+PRECISIONS = ("fp32", "bf16")
 
 
 class SweepError(Exception):
@@ -566,6 +567,29 @@ def parse(argv: list[str]) -> tuple[list[str], dict[str, str]]:
     return experiments, opts
 
 
+def precision_of(r: Run) -> str:
+    """The run's ``agent.precision`` (the last override that sets it; the schema's fp32 otherwise)."""
+    return next((o.split("=", 1)[1] for o in reversed(r.overrides) if o.startswith("agent.precision=")), "fp32")
+
+
+def check_precision(runs: list[Run], device: str | None) -> None:
+    """bf16 on a CPU without bf16 matrix units is refused before anything starts (caher.hardware)."""
+    from caher.hardware import check_precision as check
+
+    bf16 = [r for r in runs if precision_of(r) == "bf16"]
+    if not bf16:
+        return
+    dev = device or "cpu"
+    if dev == "auto":
+        import torch
+
+        dev = "cuda" if torch.cuda.is_available() else "cpu"
+    try:
+        check("bf16", dev)
+    except ValueError as e:
+        raise SweepError(f"{len(bf16)} runs ask for bf16: {e}; in a sweep, precision=fp32") from None
+
+
 def run_sweep(argv: list[str]) -> list[dict]:
     experiments, o = parse(argv)
     profile = load_yaml("profile", o["profile"])
@@ -599,6 +623,12 @@ def run_sweep(argv: list[str]) -> list[dict]:
                                  "machine (launcher=slurm sends the runs to the cluster's)")
         for r in runs:
             r.device = device
+    if o["precision"] is not None:  # every run's arithmetic (agent.precision), after the profile's overrides
+        if o["precision"] not in PRECISIONS:
+            raise SweepError(f"precision={o['precision']}: use one of {', '.join(PRECISIONS)}")
+        for r in runs:
+            r.overrides.append(f"agent.precision={o['precision']}")
+    check_precision(runs, device)
     # A GPU runs a cell's seeds best stacked (one small network leaves most of it idle, docs/stacked.md):
     # with device=cuda a cell's seeds are one process unless seeds_per_job says otherwise.
     spj = (o["seeds_per_job"] if o["seeds_per_job"] is not None

@@ -104,7 +104,7 @@ def app(cfg: DictConfig) -> float:
     from caher.tracking import TrackingError
     from caher.stacked import check_seeds_per_process
     from caher.trainer import make_trainer
-    from caher.validate import check_tracking, validate
+    from caher.validate import check_hardware, check_tracking, validate
 
     from caher.rundir import claim
     from caher.stacked import seed_dir
@@ -112,6 +112,7 @@ def app(cfg: DictConfig) -> float:
     try:
         config, run_dir, resume = resolve(cfg)
         validate(config)
+        check_hardware(config)
         check_seeds_per_process(config)
         k = config.train.seeds_per_process
         for d in [run_dir] if k == 1 else [seed_dir(config.run_dir, config.seed + i) for i in range(k)]:
