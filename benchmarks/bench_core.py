@@ -22,7 +22,6 @@ import contextlib
 import platform
 import sys
 import time
-from fractions import Fraction
 from pathlib import Path
 
 import numpy as np
@@ -30,28 +29,13 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from caher.config import TaskConfig, TrainConfig  # noqa: E402
+from bench_common import CHUNK, UTD, default_precisions, env_steps_per_s, ours_epoch  # noqa: E402
 from caher.envs import make_env  # noqa: E402
 
 B, H, OBS, G, A = 256, 256, 25, 3, 4
 # The sweeps' default way to run a cell's seeds (docs/stacked.md): all seeds of a quick-profile cell (3) in
-# one process at this precision; (e) times a standard epoch of such a job.
-SWEEP_K, SWEEP_PRECISION = 3, "bf16"
-CHUNK = TrainConfig().updates_per_cycle  # updates per ``train`` call, as in a training cycle
-# our default update-to-data ratio: a cycle's updates over its env steps
-UTD = Fraction(CHUNK, TrainConfig().n_envs * TaskConfig().max_episode_steps).limit_denominator(50)
-
-
-def env_steps_per_s(n: int) -> float:
-    env = make_env("FetchPush-v4")
-    env.reset(seed=0)
-    rng = np.random.default_rng(0)
-    t = time.perf_counter()
-    for i in range(n):
-        _, _, term, trunc, _ = env.step(rng.uniform(-1, 1, 4))
-        if term or trunc:
-            env.reset()
-    return n / (time.perf_counter() - t)
+# one process at the schema's precision; (e) times a standard epoch of such a job.
+SWEEP_K, SWEEP_PRECISION = 3, "fp32"
 
 
 def bare_update_ms(n: int, bf16: bool = False) -> float:
@@ -216,43 +200,27 @@ def sb3(steps: int, updates: int):
     return ups, tps
 
 
-def ours_epoch(episodes: int, vector_env: str = "auto", precision: str = "fp32", seeds: int = 1) -> dict:
-    """One td3_her epoch of ``episodes`` per seed (``seeds`` > 1: one K-seed job, caher.stacked); its metrics
-    (a K-seed job's: the seeds' means) and wall time."""
-    from caher.config import Config
-    from caher.trainer import make_trainer
-    import tempfile
-
-    cfg = Config(algo="td3_her")
-    cfg.train.epochs, cfg.train.episodes_per_epoch, cfg.train.seeds_per_process = 1, episodes, seeds
-    cfg.train.progress, cfg.mlflow.enabled = False, True
-    cfg.train.vector_env, cfg.agent.precision = vector_env, precision
-    d = tempfile.mkdtemp(prefix="caher-bench-")
-    cfg.mlflow.tracking_uri = f"sqlite:///{d}/mlruns.db"
-    tr = make_trainer(cfg, d)
-    t = time.perf_counter()
-    m = tr.run()
-    m["epoch_wall_s"] = time.perf_counter() - t
-    return m
-
-
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--quick", action="store_true", help="short smoke run")
+    ap.add_argument("--quick", action="store_true", help="short run")
+    ap.add_argument("--smoke", action="store_true", help="seconds: every section once at toy sizes, SB3 skipped (tests)")
     ap.add_argument("--threads", type=int, nargs="+", default=[1, 2], help="torch thread counts to compare")
-    ap.add_argument("--precision", nargs="+", default=["fp32", "bf16"], help="agent.precision values to compare")
+    ap.add_argument("--precision", nargs="+", default=default_precisions(),
+                    help="agent.precision values to compare (default: fp32, and bf16 where this CPU has bf16 units)")
     ap.add_argument("--epochs-only", action="store_true", help="only (d), the end-to-end epochs")
     ap.add_argument("--ks", type=int, nargs="+", default=[1, 2, 4, 8], help="(e): seeds per process to time")
     ap.add_argument("--no-seeds", action="store_true", help="skip (e), stacked seeds")
     a = ap.parse_args()
-    q = a.quick
+    q = a.quick or a.smoke
+    if a.smoke:
+        a.threads, a.ks = a.threads[:1], [1, 2]
     import mujoco
 
     print(f"# caher bench {time.strftime('%Y-%m-%d')}  {platform.machine()}, {__import__('os').cpu_count()} cores  "
           f"torch {torch.__version__}  mujoco {mujoco.__version__}  python {platform.python_version()}")
-    sps = env_steps_per_s(500 if q else 5000)
+    sps = env_steps_per_s(50 if a.smoke else 500 if q else 5000)
     print(f"(a) env      FetchPush-v4 random actions: {sps:8.0f} steps/s")
-    n = 100 if q else 1000
+    n = 10 if a.smoke else 100 if q else 1000
     bare: dict = {}
     ours: dict = {}
     sb3_res = {}
@@ -273,16 +241,17 @@ def main() -> None:
         for fp in FAST_PATHS:
             m = ms["without", fp]
             print(f"    fp32 without {fp:<15} {1e3 / m:8.1f} updates/s ({m:.2f} ms, {m / ours[th, 'fp32']:.2f}x; {FAST_PATHS[fp]})")
-        s = sb3(1000 if q else 5000, 100 if q else 1000)
+        s = None if a.smoke else sb3(1000 if q else 5000, 100 if q else 1000)
         sb3_res[th] = s
         if s:
             print(f"(c) SB3      TD3+HerReplayBuffer train, fp32: {s[0]:8.1f} updates/s;  learn at {float(UTD):.2g} update(s) per env step: {s[1]:.0f} timesteps/s")
         else:
             print("(c) SB3      not installed (pip install -e .[bench])")
     torch.set_num_threads(1)
-    eps = 10 if q else 100
+    eps = 2 if a.smoke else 10 if q else 100
     epochs = {}
-    for vec, prec in [("inline", "fp32"), ("async", "fp32"), ("process", "fp32")] + [("process", p) for p in a.precision if p != "fp32"]:
+    modes = [("inline", "fp32")] if a.smoke else [("inline", "fp32"), ("async", "fp32"), ("process", "fp32")]
+    for vec, prec in modes + [("process", p) for p in a.precision if p != "fp32"]:
         m = ours_epoch(eps, vec, prec)
         epochs[vec, prec] = m["epoch_wall_s"]
         split = {k.split("/")[1]: m[k] for k in m if k.startswith("time/")}
@@ -303,22 +272,22 @@ def main() -> None:
                 [f"ours/SB3 epoch time {ep / sb3_epoch:.2f}"] if ep else []) + ratios
         print(f"ratios, ours {prec} vs SB3 fp32 (best thread count for each side): " + ", ".join(ratios))
     if not a.no_seeds:
-        seeds_section(a, q, sb3_res if have_sb3 else None, eps)
+        seeds_section(a, q, sb3_res if have_sb3 else None, eps, smoke=a.smoke)
 
 
-def seeds_section(a, q: bool, sb3_res: dict | None, eps: int) -> None:
+def seeds_section(a, q: bool, sb3_res: dict | None, eps: int, smoke: bool = False) -> None:
     """(e): the seeds column (seed-updates/s per K and precision, per thread count), a standard epoch of the
     sweeps' default K-seed job, and the ratio line against one seed per process and SB3."""
-    from bench_seeds import seed_update_ms, stacked_epoch, table
+    from bench_seeds import seed_update_ms, table
 
     variants = [v for v in ("fp32", "bf16", "bf16 autocast") if v.split()[0] in a.precision]
     ms: dict = {}
     for th in a.threads:
-        got = seed_update_ms(a.ks, variants, th, 200 if q else 1000)
+        got = seed_update_ms(a.ks, variants, th, 20 if smoke else 200 if q else 1000, rounds=1 if smoke else 5)
         print(f"(e) seeds    {th} torch thread(s), seed-updates/s (ms per seed-update) by seeds per process K:")
         print("\n".join("             " + row for row in table(got, a.ks, variants)), flush=True)
         ms.update({(v, k, th): x for (v, k), x in got.items()})
-    m = stacked_epoch(SWEEP_K, SWEEP_PRECISION, eps)
+    m = ours_epoch(eps, "process", SWEEP_PRECISION, seeds=SWEEP_K)
     split = {k.split("/")[1]: m[k] for k in m if k.startswith("time/")}
     per_seed = m["epoch_wall_s"] / SWEEP_K
     print(f"(e) epoch    {eps} episodes per seed, K={SWEEP_K} {SWEEP_PRECISION} job, process envs, auto threads: "

@@ -32,10 +32,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from bench_core import ours_epoch  # noqa: E402  (one epoch, one seed or a K-seed job)
-from caher.config import TrainConfig  # noqa: E402
-
-CHUNK = TrainConfig().updates_per_cycle
+from bench_common import CHUNK, UTD, default_precisions, ours_epoch  # noqa: E402  (ours_epoch: one seed or a K-seed job)
 VARIANTS = {"fp32": ("fp32", "cast"), "bf16": ("bf16", "cast"), "bf16 autocast": ("bf16", "autocast")}
 _EPISODES: list = []
 
@@ -91,7 +88,6 @@ class SB3Train:
         from stable_baselines3 import TD3, HerReplayBuffer
         from stable_baselines3.common.noise import NormalActionNoise
 
-        from bench_core import UTD
         from caher.envs import make_env
 
         self.steps_per_train = UTD
@@ -148,7 +144,9 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--ks", type=int, nargs="+", default=[1, 2, 4, 8])
     ap.add_argument("--threads", type=int, nargs="+", default=[1, 2])
-    ap.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
+    ap.add_argument("--variants", nargs="+", choices=list(VARIANTS),
+                    default=[v for v in VARIANTS if VARIANTS[v][0] in default_precisions()],
+                    help="default: fp32, and the bf16 variants where this CPU has bf16 units")
     ap.add_argument("--epoch", nargs=2, metavar=("K", "PRECISION"), help="also one standard epoch of a K-seed job")
     ap.add_argument("--sb3", action="store_true", help="SB3's train() in the round-robin (and its epoch with --epoch)")
     ap.add_argument("--rounds", type=int, default=5, help="round-robin slices (each at least one cycle per variant)")

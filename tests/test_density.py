@@ -127,6 +127,7 @@ def test_one_ranking_over_agent_and_demo_trajectories():
     assert min(v.min() for v in p.values()) > 0
 
 
+@pytest.mark.kernels
 def test_prioritiser_ranks_demo_and_agent_stores_jointly():
     agent = synthetic_store(outlier=7, seed=0)
     demo = synthetic_store(outlier=11, seed=2)
@@ -134,17 +135,20 @@ def test_prioritiser_ranks_demo_and_agent_stores_jointly():
     pr.insert("demo", np.arange(demo.size), demo)
     pr.insert("agent", np.arange(agent.size), agent)
     pr.refit({"agent": agent, "demo": demo})
-    # the demo store holds a copy of agent trajectory 5: same density, same joint rank
+    # the demo store holds a copy of agent trajectory 5: the same density, up to rounding, and the same or the
+    # next joint rank. Scored alone (one row) and within a batch, the GMM's log density runs other BLAS kernels:
+    # on an AVX2-only CPU the two differ by 2e-15 relative (measured), on an AVX-512 one they agree; 1e-12 is
+    # far above that and far below any real difference of densities.
     demo.ag[3] = agent.ag[5]
     pr.insert("demo", np.array([3]), demo)
-    assert pr.logp["demo"][3] == pr.logp["agent"][5]
+    np.testing.assert_allclose(pr.logp["demo"][3], pr.logp["agent"][5], rtol=1e-12)
     pa, pd = pr.probs("agent"), pr.probs("demo")
     assert np.isclose(pa.sum(), 1.0) and np.isclose(pd.sum(), 1.0) and min(pa.min(), pd.min()) > 0
     joint = complementary_ranks(np.concatenate([pr.logp["agent"][: agent.size], pr.logp["demo"][: demo.size]]))
     ra, rd = joint[: agent.size], joint[agent.size:]
     np.testing.assert_allclose(pa, ra / ra.sum())
     np.testing.assert_allclose(pd, rd / rd.sum())
-    assert ra[5] == rd[3]
+    assert abs(ra[5] - rd[3]) <= 1  # equal densities share a dense rank; a last-bit difference splits them by one
     # a new agent trajectory moves the demo part's probabilities too (one ranking)
     before = pd.copy()
     agent.add({"observation": np.zeros((1, 11, 2), np.float32), "achieved_goal": demo.ag[11:12] + 0.5,

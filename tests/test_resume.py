@@ -35,6 +35,7 @@ def history(run_id):
     return {k: sorted((m.step, m.value) for m in client.get_metric_history(run_id, k)) for k in keys}
 
 
+@pytest.mark.kernels
 @pytest.mark.parametrize("algo", list(ALGOS))
 def test_sigkill_mid_epoch_then_resume_equals_an_uninterrupted_run(tmp_path, demos, algo):
     whole = subprocess.run(command(tmp_path, algo, demos, tmp_path / "whole", "whole"), cwd=tmp_path,
@@ -66,6 +67,7 @@ def test_sigkill_mid_epoch_then_resume_equals_an_uninterrupted_run(tmp_path, dem
         assert hb[key] == ha[key], key  # bit for bit
 
 
+@pytest.mark.kernels
 def test_the_same_config_and_seed_give_the_same_curve_whatever_the_threads_and_collection_mode(tmp_path, demos):
     """Determinism on CPU: every logged metric of td3_caher (curiosity, subsampled fits) is bit for bit the
     same with 1 or 2 torch threads (or the thread tuner's choice) and with episodes collected inline, in

@@ -10,4 +10,6 @@ overrides: []
 # Seconds per epoch of one run, two runs side by side, one torch thread each (docs/learning.md: 22-23 min
 # for 10 epochs).
 epoch_s: {default: 135}
+# The CPU epoch_s was measured on (no speed probe recorded there, so the plan does not scale it).
+probe_ref: {cpu: "a 2-core x86-64 VM with AVX-512 and AMX-BF16"}
 start_s: 10

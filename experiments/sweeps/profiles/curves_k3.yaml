@@ -13,4 +13,6 @@ overrides:
 # epoch is estimated at 3 x stacked_epoch_cost of it.
 epoch_s: {default: 150}
 stacked_epoch_cost: 0.8
+# The CPU epoch_s was measured on (no speed probe recorded there, so the plan does not scale it).
+probe_ref: {cpu: "a 2-core x86-64 VM with AVX-512 and AMX-BF16"}
 start_s: 10

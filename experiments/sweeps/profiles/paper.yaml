@@ -9,4 +9,6 @@ demo_cap: null
 overrides: []
 # Seconds per epoch of one run at one update per env step, one torch thread (estimate).
 epoch_s: {default: 75, gail: 25, ddpgfd: 120}
+# The CPU epoch_s was measured on (no speed probe recorded there, so the plan does not scale it).
+probe_ref: {cpu: "a 2-core x86-64 VM with AVX-512 and AMX-BF16, as an estimate"}
 start_s: 10

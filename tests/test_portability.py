@@ -1,0 +1,115 @@
+"""Same behaviour on any x86-64 CPU: bf16 only where the CPU has bf16 matrix units (caher.hardware), refused in
+one line elsewhere; a sweep's report reads the store the sweep wrote to."""
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from caher import hardware
+from caher.config import Config
+from caher.validate import check_hardware
+
+ROOT = Path(__file__).parents[1]
+AVX2_ONLY = "fpu sse sse2 avx avx2 fma"  # an AMD EPYC (Zen 2/3) or an older Intel core
+AMX = AVX2_ONLY + " avx512f avx512_bf16 amx_bf16 amx_tile"
+CAPS = ("ATEN_CPU_CAPABILITY", "DNNL_MAX_CPU_ISA", "ONEDNN_MAX_CPU_ISA")
+
+
+@pytest.fixture
+def cpu(monkeypatch):
+    """Fake the CPU's flags (CAHER_CPU_FLAGS) with no kernel caps from the environment."""
+    for v in CAPS:
+        monkeypatch.delenv(v, raising=False)
+
+    def fake(flags: str):
+        monkeypatch.setenv("CAHER_CPU_FLAGS", flags)
+    return fake
+
+
+def bf16_config(device="cpu") -> Config:
+    cfg = Config(algo="td3_caher")
+    cfg.agent.precision, cfg.device = "bf16", device
+    return cfg
+
+
+def test_bf16_units_are_read_from_the_cpu_flags_and_capped_kernels_count_as_none(cpu, monkeypatch):
+    cpu(AVX2_ONLY)
+    assert not hardware.has_bf16_units()
+    cpu(AMX)
+    assert hardware.has_bf16_units()
+    monkeypatch.setenv("DNNL_MAX_CPU_ISA", "AVX2")  # oneDNN held to its AVX2 kernels: bf16 emulated again
+    assert not hardware.has_bf16_units() and "DNNL_MAX_CPU_ISA=AVX2" in hardware.describe()
+    monkeypatch.delenv("DNNL_MAX_CPU_ISA")
+    monkeypatch.setenv("ATEN_CPU_CAPABILITY", "avx2")
+    assert not hardware.has_bf16_units()
+
+
+def test_real_cpu_is_described_in_one_line():
+    line = hardware.describe()
+    assert hardware.cpu_model() in line and f"{os.cpu_count()} cores" in line and "\n" not in line
+
+
+def test_bf16_on_a_cpu_without_units_is_refused_naming_the_slowdown_and_fp32(cpu):
+    cpu(AVX2_ONLY)
+    with pytest.raises(ValueError) as e:
+        check_hardware(bf16_config())
+    msg = str(e.value)
+    assert "agent.precision=fp32" in msg and "20x slower" in msg and "\n" not in msg
+    check_hardware(Config(algo="td3_caher"))  # fp32: fine anywhere
+    check_hardware(bf16_config("cuda"))  # a GPU runs bf16 natively
+    cpu(AMX)
+    check_hardware(bf16_config())  # a CPU with AMX-BF16 may
+
+
+def run(module, args, cwd, flags, timeout=300):
+    env = {**os.environ, "CAHER_CPU_FLAGS": flags,
+           "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]).rstrip(os.pathsep)}
+    for v in CAPS:
+        env.pop(v, None)
+    return subprocess.run([sys.executable, "-m", module, *args], capture_output=True, text=True, cwd=cwd, env=env,
+                          timeout=timeout)
+
+
+def test_caher_train_refuses_bf16_without_units_in_one_line_exit_2_and_writes_nothing(tmp_path):
+    p = run("experiments.train", ["algo=td3_her", "task=push", "agent.precision=bf16", "train.epochs=1",
+                                  f"run_dir={tmp_path / 'run'}", f"mlflow.tracking_uri=sqlite:///{tmp_path}/m.db"],
+            tmp_path, AVX2_ONLY)
+    assert p.returncode == 2 and "Traceback" not in p.stderr, p.stderr[-2000:]
+    last = [x for x in p.stderr.splitlines() if x.strip()][-1]
+    assert last.startswith("caher-train: error: agent.precision=bf16") and "agent.precision=fp32" in last
+    assert not (tmp_path / "m.db").exists() and not list((tmp_path / "run").glob("*.pt"))
+
+
+def test_sweep_refuses_bf16_before_anything_starts_and_fp32_plans(tmp_path):
+    p = run("experiments.sweep", ["table1", "profile=smoke", "precision=bf16", f"runs_dir={tmp_path}/runs",
+                                  f"tracking_uri=sqlite:///{tmp_path}/m.db"], tmp_path, AVX2_ONLY)
+    assert p.returncode == 2 and "Traceback" not in p.stderr, p.stderr[-2000:]
+    assert "10 runs ask for bf16" in p.stderr and "precision=fp32" in p.stderr
+    assert not (tmp_path / "m.db").exists() and not (tmp_path / "runs").exists()
+    p = run("experiments.sweep", ["table1", "profile=smoke", "precision=bf16", "dry_run=true",
+                                  f"runs_dir={tmp_path}/runs"], tmp_path, AMX)
+    assert p.returncode == 0, p.stderr[-2000:]  # with bf16 units the same sweep is planned
+
+
+def make_n(*args) -> str:
+    env = {k: v for k, v in os.environ.items() if k not in ("MAKEFLAGS", "MFLAGS", "TRACKING_URI")}
+    p = subprocess.run(["make", "-n", "-W", ".venv/.setup-stamp", *args], cwd=ROOT, capture_output=True, text=True,
+                       env=env, timeout=60)
+    assert p.returncode == 0, p.stderr
+    return p.stdout
+
+
+@pytest.mark.skipif(subprocess.run(["which", "make"], capture_output=True).returncode != 0, reason="no make")
+def test_a_sweep_targets_report_reads_the_store_the_sweep_wrote_to():
+    out = make_n("reproduce-table1", "PROFILE=smoke", "ARGS=tracking_uri=sqlite:////tmp/other.db only=ddpg")
+    sweep = next(x for x in out.splitlines() if "caher-sweep table1" in x)
+    assert "tracking_uri=sqlite:////tmp/other.db" in sweep
+    report = next(x for x in out.splitlines() if "caher-report build" in x)
+    assert "--tracking-uri sqlite:////tmp/other.db" in report
+    out = make_n("reproduce-table1", "PROFILE=smoke", "TRACKING_URI=http://127.0.0.1:5050")
+    assert "tracking_uri=http://127.0.0.1:5050" in out and "--tracking-uri http://127.0.0.1:5050" in out
+    report = next(x for x in make_n("reproduce-table1", "PROFILE=smoke").splitlines() if "caher-report build" in x)
+    assert "--tracking-uri" not in report  # the default store, as the sweep's
