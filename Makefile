@@ -13,6 +13,44 @@ NPROC := $(shell nproc 2>/dev/null || echo 1)
 
 setup: $(STAMP)
 
+.PHONY: help
+# What each target does, one line each (tests/test_cli.py checks that every .PHONY target is here).
+help:
+	@printf '%s\n' \
+	  "make TARGET [VARIABLE=value ...]; every target that needs it runs 'make setup' first." \
+	  "" \
+	  "Start here:" \
+	  "  setup                build .venv: torch==2.13.0 (a CPU wheel), then caher and its test tools" \
+	  "  test                 the test suite" \
+	  "  reproduce-table1     Table 1 and Figures 2-3 (sweep table1), then its report; PROFILE=smoke first" \
+	  "  report               tables, figures and index.html of PROFILE into reports/out/PROFILE/" \
+	  "  mlflow-ui            the MLflow UI on http://127.0.0.1:5000 (store sqlite:///mlruns.db), in the background" \
+	  "  mlflow-ui-stop       stop the UI that make mlflow-ui started" \
+	  "" \
+	  "The paper's other experiments (each a sweep, then its report):" \
+	  "  reproduce-table2     Table 2 and Figures 4-5: low-quality demos" \
+	  "  sweep-demos          Figures 6-9: the number of demos" \
+	  "  sweep-ratio          Figures 10-13: demo:agent transitions per batch" \
+	  "  sweep-lambda         Figures 14-15: the action-loss weight" \
+	  "  reproduce-all        all five experiments, shared cells once" \
+	  "Every reproduce-* and sweep-* target takes PROFILE=smoke|quick|paper (default quick), JOBS=N (0 = one per core)," \
+	  "LAUNCHER=local|slurm|submitit_local, SEEDS_PER_JOB=K, DEVICE=cpu|cuda, TRACKING_URI=... and ARGS='key=value ...'" \
+	  "(caher-sweep --help says what each does)." \
+	  "" \
+	  "More:" \
+	  "  train                one caher-train run: make train ARGS='algo=td3_caher task=push'" \
+	  "  demos                every standard demonstration set into data/demos/" \
+	  "  tune                 an Optuna study over td3_caher's hyperparameters (TRIALS=10, STORAGE=sqlite:///optuna.db)" \
+	  "  mlflow-server        a tracking server on a project-local PostgreSQL, for many jobs or machines" \
+	  "  mlflow-server-stop   stop it" \
+	  "  bench                speed: env steps/s, updates/s, SB3 side by side" \
+	  "  bench-solve          time for td3_caher to solve Push and PickAndPlace" \
+	  "  bench-caher          td3_caher's learning curves, one seed" \
+	  "  bench-caher-bc       the same for td3_caher_bc" \
+	  "  bench-ablation       CAHER's parts switched off one at a time, 3 seeds" \
+	  "  bench-algos          every algorithm for a few epochs on Push" \
+	  "  clean                remove runs/, outputs/ and multirun/"
+
 $(STAMP): pyproject.toml Makefile
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
@@ -74,7 +112,7 @@ SEEDS_PER_JOB ?=
 DEVICE ?=
 SWEEP = $(BIN)/caher-sweep
 SWEEP_ARGS = profile=$(PROFILE) jobs=$(JOBS) launcher=$(LAUNCHER) $(if $(SEEDS_PER_JOB),seeds_per_job=$(SEEDS_PER_JOB)) \
-	$(if $(DEVICE),device=$(DEVICE)) $(ARGS)
+	$(if $(DEVICE),device=$(DEVICE)) $(if $(TRACKING_URI),tracking_uri=$(TRACKING_URI)) $(ARGS)
 # Each target is one experiment (experiments/sweeps/<experiment>.yaml), then its report.
 reproduce-table1: EXPERIMENT = table1
 reproduce-table2: EXPERIMENT = table2
@@ -84,11 +122,15 @@ sweep-lambda: EXPERIMENT = lambda
 reproduce-all: EXPERIMENT = all
 reproduce-table1 reproduce-table2 sweep-demos sweep-ratio sweep-lambda reproduce-all: setup
 	$(SWEEP) $(EXPERIMENT) $(SWEEP_ARGS)
-	$(MAKE) --no-print-directory report PROFILE=$(PROFILE)
+	$(MAKE) --no-print-directory report PROFILE=$(PROFILE) TRACKING_URI=$(REPORT_URI)
+
+# The store the sweep wrote to: TRACKING_URI=..., or the sweep's ARGS=tracking_uri=..., else the default.
+TRACKING_URI ?=
+REPORT_URI = $(or $(TRACKING_URI),$(patsubst tracking_uri=%,%,$(lastword $(filter tracking_uri=%,$(ARGS)))))
 
 # Figures and tables from the MLflow store into reports/out/$(PROFILE)/ (see docs/reports.md).
 report: setup
-	$(BIN)/caher-report build --profile $(PROFILE)
+	$(BIN)/caher-report build --profile $(PROFILE) $(if $(TRACKING_URI),--tracking-uri $(TRACKING_URI))
 
 # An Optuna study over a few of td3_caher's hyperparameters, in an RDB storage (SQLite by default).
 TRIALS ?= 10
@@ -97,8 +139,12 @@ tune: setup
 	$(BIN)/caher-tune trials=$(TRIALS) storage=$(STORAGE) $(ARGS)
 
 # Speed: env steps/s, update ceiling vs ours, SB3 side by side, epoch split (SB3 is a bench-only extra).
-bench: setup
+BENCH_STAMP := $(VENV)/.bench-stamp
+$(BENCH_STAMP): $(STAMP)
 	$(BIN)/python -m pip install -q -e ".[bench]"
+	touch $(BENCH_STAMP)
+
+bench: setup $(BENCH_STAMP)
 	$(BIN)/python benchmarks/bench_core.py
 
 # Time to solve: td3_caher until eval success >= 0.9 (Push; PickAndPlace also reports its first >= 0.8), 2000 high demos.

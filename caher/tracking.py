@@ -61,8 +61,22 @@ def git_state() -> tuple[str, bool]:
         return "unknown", False
 
 
-def run_tags(cfg) -> dict[str, str]:
-    """The tag contract that sweeps and reports share (README, "Sweeps"): one place derives it."""
+
+def describe_cpu() -> str:
+    from .hardware import describe
+
+    return describe()
+
+def run_name(cfg) -> str:
+    """A run's MLflow name: its cell key and seed (``td3_caher/push/high/n2000/r1:1/l1/s0``), the same path as
+    its run dir under a sweep's ``<runs_dir>/<profile>``, so it is unique in its experiment (``caher-<profile>``)
+    and says in the runs list which cell it is."""
+    return f"{cell_key(cfg)}/s{cfg.seed}"
+
+
+def run_tags(cfg, env_id: str | None = None, run_dir: str | Path | None = None) -> dict[str, str]:
+    """The tag contract that sweeps and reports share (README, "Runs in MLflow"): one place derives it, one
+    tag per fact (``caher.*`` only); ``env_id`` and ``run_dir`` where the trainer knows them."""
     key = cell_key(cfg)
     _, task, quality, n, ratio, _ = key.split("/")
     commit, dirty = git_state()
@@ -79,6 +93,9 @@ def run_tags(cfg) -> dict[str, str]:
         "caher.profile": cfg.sweep.profile,
         "caher.git_commit": commit,
         "caher.git_dirty": str(dirty).lower(),
+        "caher.cpu": describe_cpu(),  # the machine's CPU and kernel set: results are exact only on the same one
+        **({"caher.env_id": env_id} if env_id else {}),
+        **({"caher.run_dir": str(run_dir)} if run_dir is not None else {}),
     }
 
 
@@ -189,6 +206,23 @@ def safe_artifact_path(name: str) -> str:
     return str(name)
 
 
+def absolute_uri(uri: str, cwd: str | Path | None = None) -> str:
+    """``uri`` with a relative file path in it made absolute against ``cwd`` (the working directory): an
+    ``sqlite:///`` database, a ``file:`` URI or a bare path (MLflow's file store); any other URI (a server,
+    PostgreSQL) as it is. A process started in another folder then opens the same store."""
+    base = Path(cwd) if cwd is not None else Path.cwd()
+    s = str(uri)
+    path = sqlite_path(s)
+    if path is not None:
+        return s if path.is_absolute() else f"sqlite:///{os.path.abspath(base / path)}"
+    if s.startswith("file:"):
+        rest = s[len("file:"):]
+        return s if rest.startswith("/") else Path(os.path.abspath(base / rest)).as_uri()
+    if "://" not in s and (s.startswith((".", "~")) or "/" in s):  # a bare path; not "databricks"
+        return os.path.abspath(base / Path(s).expanduser())
+    return s
+
+
 def sqlite_path(uri: str) -> Path | None:
     """The database file of an ``sqlite:///`` URI (relative to the working directory, as MLflow reads it)."""
     return Path(uri[len("sqlite:///"):]) if uri.startswith("sqlite:///") and ":memory:" not in uri else None
@@ -203,9 +237,10 @@ def artifact_root(uri: str) -> str | None:
     return (path.resolve().parent / "mlruns").as_uri() if path is not None else None
 
 
-def open_experiment(client, name: str, uri: str):
+def open_experiment(client, name: str, uri: str, view: bool = True):
     """The experiment ``name`` of the store behind ``client``, created with :func:`artifact_root` if missing
-    (a creation race lost to another process is a transient error: it is read again)."""
+    (a creation race lost to another process is a transient error: it is read again); with ``view``, given
+    the runs-table view :data:`VIEW_ID` if it has none (:func:`add_runs_view`)."""
     def get_or_create():
         exp = client.get_experiment_by_name(name)
         if exp is None:
@@ -213,7 +248,45 @@ def open_experiment(client, name: str, uri: str):
             exp = client.get_experiment_by_name(name)
         return exp
 
-    return _retry(get_or_create)
+    exp = _retry(get_or_create)
+    if view and exp is not None:
+        add_runs_view(client, exp)
+    return exp
+
+
+# The MLflow UI's runs table shows the run name, its time and source, and no metric or tag until they are
+# picked under "Columns"; a server cannot choose other default columns. Since MLflow 3.15 the table's
+# saved views ("Views" on the experiment page, shareable by URL: ``#/experiments/<id>/runs?viewStateShareKey=
+# <view id>``) are experiment tags ``mlflow.sharedViewState.<view id>`` holding {"name", "createdAt",
+# "updatedAt", "state"}, "state" being the JSON of the table's UI state (selectedColumns, columnOrder,
+# columnWidths; column ids as ``metrics.`<key>```), read in mlflow/server/js (experiment page, saved views),
+# which fills what a state leaves out with its defaults. An older MLflow keeps the tag and ignores it.
+VIEW_ID = "caher"
+VIEW_TAG = f"mlflow.sharedViewState.{VIEW_ID}"
+VIEW_COLUMNS = ("metrics.`eval/success_rate`", "metrics.`eval/success_rate_ema`", "metrics.`wall_time_s`",
+                "tags.`caher.algo`", "tags.`caher.task`", "tags.`caher.demo_quality`", "tags.`caher.demo_count`",
+                "tags.`caher.ratio`", "tags.`caher.action_l2`", "tags.`caher.seed`", "tags.`caher.experiment`")
+RUN_NAME_COLUMN = "attributes.`Run Name`"
+
+
+def runs_view() -> str:
+    """The experiment tag's value of the view :data:`VIEW_ID`: every run's name (its cell and seed) in full, its
+    success curve's last values and wall time, and the cell's parts as tag columns."""
+    state = {"selectedColumns": list(VIEW_COLUMNS), "columnOrder": [RUN_NAME_COLUMN, *VIEW_COLUMNS],
+             "columnWidths": {RUN_NAME_COLUMN: 340, **{c: 150 for c in VIEW_COLUMNS}}}
+    now = int(time.time() * 1000)
+    return json.dumps({"name": VIEW_ID, "createdAt": now, "updatedAt": now, "state": json.dumps(state)})
+
+
+def add_runs_view(client, exp) -> None:
+    """Give ``exp`` the view :data:`VIEW_ID` if it has none (one a user saved over it is kept). Best effort:
+    a store that refuses it (a server's permissions) leaves the runs as they are."""
+    if VIEW_TAG in (exp.tags or {}):
+        return
+    try:
+        _retry(client.set_experiment_tag, exp.experiment_id, VIEW_TAG, runs_view())
+    except Exception as e:
+        log.info("MLflow store did not take the runs view %r of experiment %s (%s)", VIEW_ID, exp.name, _first_line(e))
 
 
 class Spool:

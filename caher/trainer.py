@@ -24,7 +24,7 @@ from .agent import resolve_device
 from .config import Config
 from .collect import ProcessEpisodeBatch, explore_seed, run_episodes
 from .envs import TASKS, EnvSpec, EpisodeBatch, episode_batch, make_env, resolve_vector_mode, reward_fn
-from .tracking import Tracker, run_tags
+from .tracking import Tracker, run_name, run_tags
 
 log = logging.getLogger("caher")
 
@@ -148,9 +148,8 @@ class SeedRun:
         run_id, self.pending = None, None
         if resume:
             run_id = self._restore()
-        self.tracker.start(run_id=run_id, run_name=cfg.mlflow.run_name or f"{cfg.algo}-{cfg.task.name}-s{cfg.seed}",
-                           tags={"algo": cfg.algo, "task": cfg.task.name, "env_id": env_id, "run_dir": str(self.run_dir),
-                                 **run_tags(cfg)})
+        self.tracker.start(run_id=run_id, run_name=cfg.mlflow.run_name or run_name(cfg),
+                           tags=run_tags(cfg, env_id=env_id, run_dir=self.run_dir))
         if not resume:
             self.tracker.log_params(OmegaConf.to_container(OmegaConf.structured(cfg), resolve=True, enum_to_str=True))
             self.tracker.log_params({"env_id": env_id, "device_resolved": str(self.device), **self.demo_ident})

@@ -7,6 +7,7 @@ Usage (``key=value`` options after the experiment)::
     caher-sweep ratio profile=paper launcher=slurm        # on a SLURM cluster through submitit
     caher-sweep table1 profile=quick dry_run=true         # print the plan only
     caher-sweep table1 profile=paper device=cuda          # on a GPU: each cell's seeds in one process
+    caher-sweep --help                                    # every experiment, profile and option
 
 An experiment (``experiments/sweeps/<name>.yaml``) is data: the methods, the tasks and the grid axes
 (override keys and their values). A profile (``experiments/sweeps/profiles/<name>.yaml``) holds the
@@ -46,9 +47,35 @@ VOLATILE = ("run_dir", "resume", "device", "mlflow", "sweep", "train.progress", 
 OPTIONS = {"profile": "quick", "defs_dir": None, "jobs": "0", "launcher": "local", "runs_dir": "runs", "data_dir": None,
            "tracking_uri": "sqlite:///mlruns.db", "rerun_changed": "false", "dry_run": "false",
            "slurm_partition": None, "slurm_time_min": "720",
-           "only": None, "seeds_per_job": None, "device": None, "precision": None}
+           "only": None, "seeds_per_job": None, "device": None, "precision": None,
+           "probe": "true"}
 DEVICES = ("cpu", "cuda", "auto")
 PRECISIONS = ("fp32", "bf16")
+# What `caher-sweep --help` says of each option: (the value shown, what it does). Relative paths are made
+# absolute against the folder caher-sweep is run from, once, before anything else reads them.
+HELP = {
+    "profile": ("quick", "seeds, epochs and eval episodes: one of the profiles above"),
+    "jobs": ("0", "processes at a time; 0 = one per core"),
+    "launcher": ("local", "local (processes on this machine), slurm (a SLURM cluster, through submitit), "
+                          "submitit_local (submitit's local executor, to try the cluster path here)"),
+    "runs_dir": ("runs", "run dirs: <runs_dir>/<profile>/<cell>/s<seed>, the sweep's logs in "
+                         "<runs_dir>/<profile>/_logs"),
+    "data_dir": ("data", "demonstration sets, built here first if missing (default: $CAHER_DATA, else data)"),
+    "tracking_uri": ("sqlite:///mlruns.db", "the MLflow store; runs go to its experiment caher-<profile>"),
+    "defs_dir": ("DIR", "read experiments (<name>.yaml) and profiles (profiles/<name>.yaml) from DIR instead of "
+                        "the built-in experiments/sweeps"),
+    "only": ("ALGO,...", "only these methods of the experiment, e.g. only=td3_caher,ddpgfd"),
+    "seeds_per_job": ("K", "a cell's seeds K at a time in one process (impl=core methods; docs/stacked.md); "
+                           "default: the profile's, or every seed with device=cuda"),
+    "device": ("cpu|cuda|auto", "where the runs train (default: each preset's, cpu)"),
+    "precision": ("fp32|bf16", "every run's arithmetic (agent.precision); bf16 only where the CPU or GPU "
+                               "has bf16 units (default: the profile's)"),
+    "rerun_changed": ("false", "true reruns finished runs whose config the grid no longer asks for"),
+    "dry_run": ("false", "true prints the plan and starts nothing"),
+    "probe": ("true", "false skips the few-second speed probe of this machine that scales the plan's estimate"),
+    "slurm_partition": ("NAME", "launcher=slurm: the partition (default: the cluster's)"),
+    "slurm_time_min": ("720", "launcher=slurm: minutes a job may run before it is requeued from its checkpoint"),
+}
 
 
 class SweepError(Exception):
@@ -368,38 +395,81 @@ class TrainJob:
         return submitit.helpers.DelayedSubmission(self)
 
 
-def smoke_demo_path(data_dir: str, task: str, quality: str, cap: int) -> Path:
+def smoke_demo_path(data_dir: str | Path, task: str, quality: str, cap: int) -> Path:
     return Path(data_dir) / "demos" / "smoke" / f"{task}-{quality}-{cap}.npz"
 
 
-def prepare_demos(runs: list[Run], profile: dict, data_dir: str, workers: int) -> dict[str, str]:
-    """Build every demo set the runs need before any run starts (runs building the same set at
-    once would race). Returns a demos.path per run key where the profile caps demo counts."""
+@dataclass(frozen=True)
+class DemoSet:
+    """A demo set that runs need: a standard one (``caher.demos.ensure_standard`` builds it; 20 and 200 are cut
+    from the 2000 set), or, where the profile caps demo counts (``demo_cap``), a set of ``cap`` episodes."""
+    task: str
+    quality: str
+    count: int
+    path: Path
+    capped: bool = False
+
+    def files_to_build(self) -> list[Path]:
+        """What building it writes: nothing if it is there, else its file (and the 2000 set a 20 or 200 set is
+        cut from, if that is missing too)."""
+        if self.path.is_file():
+            return []
+        if self.capped or self.count not in (20, 200):
+            return [self.path]
+        from caher.demos import standard_path
+
+        base = self.path.with_name(standard_path(".", self.task, self.quality, 2000).name)
+        return [self.path] if base.is_file() else [base, self.path]
+
+
+def demo_sets(runs: list[Run], profile: dict, data_dir: str | Path) -> tuple[list[DemoSet], dict[str, str]]:
+    """The demo sets these runs need, each once, and a demos.path per run key where the profile caps demo
+    counts (the grid's count stays in the cell key)."""
     from experiments.train import compose
 
-    from caher import demos as demo_lib
+    from caher.demos import standard_path
 
     cap = profile.get("demo_cap")
+    sets: dict[DemoSet, None] = {}
+    by_cell: dict[tuple, DemoSet | None] = {}  # demo settings do not depend on the seed
     paths: dict[str, str] = {}
-    built: set[tuple] = set()
     for r in runs:
-        if r.state in ("finished", "changed"):
-            continue
-        cfg = compose([*r.overrides, f"seed={r.seed}"])
-        d = cfg.demos
-        if d.path or d.count <= 0:
-            continue
-        quality = getattr(d.quality, "value", d.quality)
-        if cap:
-            p = smoke_demo_path(data_dir, cfg.task.name, quality, cap)
-            if (cfg.task.name, quality, cap) not in built and not p.is_file():
-                eps, meta = demo_lib.generate(cfg.task.name, quality, cap, seed=0, workers=1)
-                demo_lib.save(p, eps, meta)
-            built.add((cfg.task.name, quality, cap))
-            paths[r.key] = str(p)
-        elif (cfg.task.name, quality, d.count) not in built:
-            demo_lib.ensure_standard(data_dir, cfg.task.name, quality, d.count, workers=workers, log=print)
-            built.add((cfg.task.name, quality, d.count))
+        key = tuple(r.overrides)
+        if key not in by_cell:
+            cfg = compose([*r.overrides, f"seed={r.seed}"])
+            d, task = cfg.demos, cfg.task.name
+            quality = getattr(d.quality, "value", d.quality)
+            if d.path or d.count <= 0:
+                by_cell[key] = None
+            elif cap:
+                by_cell[key] = DemoSet(task, quality, int(cap), smoke_demo_path(data_dir, task, quality, cap), capped=True)
+            else:
+                by_cell[key] = DemoSet(task, quality, int(d.count), standard_path(data_dir, task, quality, d.count))
+        ds = by_cell[key]
+        if ds is not None:
+            sets[ds] = None
+            if ds.capped:
+                paths[r.key] = str(ds.path)
+    return list(sets), paths
+
+
+def build_demo_sets(sets: list[DemoSet], workers: int) -> None:
+    """Build the missing ones before any run starts (runs building the same set at once would race)."""
+    from caher import demos as demo_lib
+
+    for ds in sets:
+        if ds.capped:
+            if not ds.path.is_file():
+                eps, meta = demo_lib.generate(ds.task, ds.quality, ds.count, seed=0, workers=1)
+                demo_lib.save(ds.path, eps, meta)
+        else:
+            demo_lib.ensure_standard(ds.path.parent.parent, ds.task, ds.quality, ds.count, workers=workers, log=print)
+
+
+def prepare_demos(runs: list[Run], profile: dict, data_dir: str | Path, workers: int) -> dict[str, str]:
+    """Build every demo set the runs need; a demos.path per run key where the profile caps demo counts."""
+    sets, paths = demo_sets(runs, profile, data_dir)
+    build_demo_sets(sets, workers)
     return paths
 
 
@@ -421,26 +491,63 @@ def init_store(tracking_uri: str, experiment: str) -> None:
         raise SweepError(f"cannot open MLflow store {redact(tracking_uri)!r} ({str(e).splitlines()[0]}): fix tracking_uri=") from None
 
 
-def estimate_s(procs: list[Job], profile: dict, jobs: int) -> float:
-    """Seconds for these processes, ``jobs`` at a time: the profile's seconds per epoch of one run, times
-    K x ``stacked_epoch_cost`` (seconds per seed-epoch in a K-seed job over one run's; 1 when unmeasured)."""
-    per = profile.get("epoch_s", {})
+def epoch_seconds(profile: dict, here: dict | None) -> dict[str, float]:
+    """The profile's seconds per epoch by algo (key ``default`` for the rest), scaled from the CPU they were
+    measured on (``probe_ref``) to this machine's probe ``here`` (experiments/probe.py); as written without either."""
+    per = {k: float(v) for k, v in profile.get("epoch_s", {}).items()}
+    per.setdefault("default", 60.0)
+    ref = profile.get("probe_ref") or {}
+    if not (here and "update_ms" in ref):
+        return per
+    from experiments.probe import scale
+
+    shares = profile.get("update_share", {})
+    return {a: scale(v, float(shares.get(a, shares.get("default", 0.5))), here, ref) for a, v in per.items()}
+
+
+def estimate_s(procs: list[Job], profile: dict, jobs: int, here: dict | None = None) -> float:
+    """Seconds for these processes, ``jobs`` at a time: seconds per epoch of one run (:func:`epoch_seconds`), times
+    K x ``stacked_epoch_cost`` for a K-seed job (seconds per seed-epoch in such a job over one run's; 1 when unmeasured)."""
+    per = epoch_seconds(profile, here)
     total = 0.0
     for job in procs:
         r, k = job.first, len(job.runs)
-        epoch_s = per.get(r.algo, per.get("default", 60)) * (k * float(profile.get("stacked_epoch_cost", 1.0)) if k > 1 else 1)
+        epoch_s = per.get(r.algo, per["default"]) * (k * float(profile.get("stacked_epoch_cost", 1.0)) if k > 1 else 1)
         total += profile.get("start_s", 0) + (r.epochs - (r.done_epochs if r.state == "resume" else 0)) * epoch_s
     return total / max(1, jobs)
 
 
+def estimate_basis(profile: dict, here: dict | None) -> str:
+    """Where the estimate's epoch times come from, in words."""
+    ref = profile.get("probe_ref")
+    if not ref:
+        return "epoch times from the profile; the CPU they were measured on is not recorded"
+    if "update_ms" not in ref:
+        return f"epoch times measured on {ref.get('cpu', 'an unnamed CPU')}, not scaled to this machine (no probe there)"
+    if not here:
+        return f"epoch times measured on {ref.get('cpu', 'an unnamed CPU')} (this machine not probed: probe=false)"
+    return (f"epoch times measured on {ref.get('cpu', 'an unnamed CPU')}, scaled to this machine ({here['cpu']}): "
+            f"updates {ref['update_ms'] / here['update_ms']:.2f}x, env steps {ref['step_ms'] / here['step_ms']:.2f}x as fast")
+
+
+def duration(seconds: float, about: bool = True) -> str:
+    """A time as people say it: ``about 40 s``, ``about 1.5 min``, ``about 40 min``, ``about 7.8 h``, ``about 3.2 days``."""
+    s = max(0.0, float(seconds))
+    m, h, d = s / 60, s / 3600, s / 86400
+    text = (f"{s:.0f} s" if s < 60 else f"{m:.1f} min" if m < 10 else f"{m:.0f} min" if m < 90
+            else f"{h:.1f} h" if h < 36 else f"{d:.1f} days")
+    return f"about {text}" if about else text
+
+
 def print_plan(runs: list[Run], experiments: list[str], profile_name: str, profile: dict, jobs: int, launcher: str,
-               rerun_changed: bool, seeds_per_job: int = 1) -> list[Job]:
+               rerun_changed: bool, seeds_per_job: int = 1, here: dict | None = None) -> list[Job]:
     counts = {s: sum(r.state == s for r in runs) for s in ("finished", "resume", "start", "restart", "changed")}
     todo = [r for r in runs if r.state in ("resume", "start", "restart") or (rerun_changed and r.state == "changed")]
     cells = len({r.cell for r in runs})
     print(f"caher-sweep {','.join(experiments)} profile={profile_name} ({profile.get('description', '')})")
-    print(f"  {len(runs)} runs = {cells} cells x {len(profile['seeds'])} seeds; finished {counts['finished']}, "
-          f"to resume {counts['resume']}, to start {counts['start']}, failed to restart {counts['restart']}, "
+    print(f"  {len(runs)} runs = {_plural(cells, 'cell')} x {_plural(len(profile['seeds']), 'seed')}; "
+          f"finished {counts['finished']}, to resume {counts['resume']}, to start {counts['start']}, "
+          f"failed to restart {counts['restart']}, "
           f"changed {counts['changed']}{' (to rerun)' if rerun_changed else ' (kept; rerun_changed=true reruns them)'}")
     if profile.get("demo_cap"):
         print(f"  demo counts capped at {profile['demo_cap']} episodes in this profile (the grid's count stays in the cell key)")
@@ -450,14 +557,21 @@ def print_plan(runs: list[Run], experiments: list[str], profile_name: str, profi
         if r.state == "restart":
             print(f"  failed, restarting: {r.key}: {r.why}")
     procs = group_jobs(todo, seeds_per_job)
-    stacked = sum(len(j.runs) for j in procs if len(j.runs) > 1)
-    print(f"  {len(procs)} processes for {len(todo)} runs" + (f" ({stacked} runs in {sum(len(j.runs) > 1 for j in procs)} "
-          f"stacked-seed jobs of up to {seeds_per_job} seeds; seeds_per_job=1 runs one seed per process)" if stacked
-          else f" (one seed per process{'; seeds_per_job stacks only impl=core cells' if seeds_per_job > 1 else ''})"))
-    est = estimate_s(procs, profile, jobs)
+    if not procs:
+        print("  nothing to train")
+        return procs
+    stacks = [j for j in procs if len(j.runs) > 1]
+    stacked = sum(len(j.runs) for j in stacks)
+    how = (f"{len(stacks)} train{'s' if len(stacks) == 1 else ''} a cell's seeds together ({stacked} runs, up to "
+           f"{seeds_per_job} a process), "
+           f"{len(procs) - len(stacks)} one run each (seeds_per_job=1: every seed alone)" if stacks
+           else f"one run each{' (seeds_per_job stacks only impl=core cells)' if seeds_per_job > 1 else ''}")
+    print(f"  {_plural(len(todo), 'run')} to train in {len(procs)} process{'' if len(procs) == 1 else 'es'}: {how}")
+    est = estimate_s(procs, profile, jobs, here)
     dev = next((r.device for r in runs if r.device), None)
-    print(f"  launcher {launcher}, {jobs} at a time{f', device={dev}' if dev else ''}; estimated {est / 60:.0f} min for "
-          f"{len(todo)} runs{' (from CPU epoch times)' if dev == 'cuda' else ''}")
+    print(f"  {jobs} at a time, launcher {launcher}{f', device={dev}' if dev else ''}: {duration(est)} for "
+          f"{_plural(len(todo), 'run')}{' (from CPU epoch times)' if dev == 'cuda' else ''}")
+    print(f"  estimate: {estimate_basis(profile, here)}")
     return procs
 
 
@@ -541,6 +655,74 @@ def _log_name(r: Run | Job) -> str:
 
 
 # -- the command line ------------------------------------------------------------------------
+def _first_comment(path: Path) -> str:
+    """An experiment's one-line description: its YAML's first comment line, up to its last full stop."""
+    for line in path.read_text().splitlines():
+        if line.startswith("#"):
+            text = line.lstrip("# ").strip()
+            return text if text.endswith(".") or ". " not in text else text[:text.rindex(". ") + 1]
+    return ""
+
+
+def _plural(n: int, word: str) -> str:
+    return f"{n} {word}{'' if n == 1 else 's'}"
+
+
+def usage() -> str:
+    """``caher-sweep --help``: the command line, every experiment and profile with what it is, every option."""
+    exps = [(e, _first_comment(HERE / f"{e}.yaml")) for e in names("experiment")]
+    exps.append(("all", "every experiment above; the cells they share run once"))
+    profs = []
+    for name in names("profile"):
+        p = load_yaml("profile", name)
+        epochs = p.get("epochs") or {}
+        ep = (_plural(next(iter(epochs.values())), "epoch") if len(set(epochs.values())) == 1
+              else " / ".join(f"{v} {k}" for k, v in epochs.items()) + " epochs")
+        profs.append((name, f"{p.get('description', '')} ({_plural(len(p['seeds']), 'seed')}, {ep})"))
+    opts = [(f"{k}={HELP[k][0]}", HELP[k][1]) for k in OPTIONS]
+    width = 24
+
+    def rows(items):  # argparse's layout: a name too long for its column puts the text on the next line
+        import textwrap
+
+        out = []
+        for a, b in items:
+            text = textwrap.wrap(b, 100 - width - 2)
+            first = f"  {a:<{width}}" if len(a) < width else f"  {a}\n{' ' * (width + 2)}"
+            out.append(first + f"\n{' ' * (width + 2)}".join(text))
+        return "\n".join(out)
+
+    where = "" if HERE == BUILTIN else f" in {HERE}"
+    return f"""usage: caher-sweep EXPERIMENT[,EXPERIMENT...]|all [key=value ...]
+
+The paper's experiments as resumable grids of caher-train runs. It prints its plan (runs, what is finished,
+the demo sets it builds first, an estimate), builds the demo sets, then trains the runs; a rerun of the same
+command skips finished runs, resumes cut-off ones from their checkpoint and restarts failed ones.
+
+experiments{where}:
+{rows(exps)}
+
+profiles (profile=NAME):
+{rows(profs)}
+
+options (key=value; relative paths are read from the folder you run caher-sweep in):
+{rows(opts)}
+
+examples:
+  caher-sweep table1 profile=smoke                # every method once, in seconds per run: the plumbing works
+  caher-sweep table1 profile=quick dry_run=true   # the plan of the quick Table 1, nothing started
+  caher-sweep table1 profile=quick jobs=2         # the quick Table 1, two processes at a time
+  caher-sweep all profile=paper launcher=slurm    # the paper's scale on a SLURM cluster
+
+Then caher-report build --profile PROFILE (make report PROFILE=... in the checkout) writes the tables and
+figures to reports/out/PROFILE/index.html; the runs are in MLflow (make mlflow-ui)."""
+
+
+def wants_help(argv: list[str]) -> bool:
+    """``-h`` or ``--help`` anywhere, or ``help`` in the experiment's place."""
+    return argv[:1] == ["help"] or any(a in ("-h", "--help") for a in argv)
+
+
 def flag(value: str) -> bool:
     """A yes/no option's value (rerun_changed=, dry_run=)."""
     return value.lower() in ("1", "true", "yes")
@@ -549,15 +731,16 @@ def flag(value: str) -> bool:
 def parse(argv: list[str]) -> tuple[list[str], dict[str, str]]:
     if not argv or "=" in argv[0] or argv[0].startswith("-"):
         raise SweepError(f"name an experiment first: caher-sweep <{'|'.join(names('experiment'))}|all> profile=... "
-                         f"(options: {', '.join(OPTIONS)})")
+                         "(caher-sweep --help says what each experiment, profile and option is)")
     opts = dict(OPTIONS)
     for a in argv[1:]:
         k, sep, v = a.partition("=")
         if not sep or k not in OPTIONS:
-            raise SweepError(f"unknown option {a!r}: use key=value with key one of {', '.join(OPTIONS)}")
+            raise SweepError(f"unknown option {a!r}: use key=value with key one of {', '.join(OPTIONS)} "
+                             "(caher-sweep --help says what each does)")
         opts[k] = v
     global HERE
-    HERE = Path(opts["defs_dir"]) if opts["defs_dir"] else BUILTIN
+    HERE = Path(os.path.abspath(Path(opts["defs_dir"]).expanduser())) if opts["defs_dir"] else BUILTIN
     if not HERE.is_dir():
         raise SweepError(f"defs_dir={HERE} is not a directory: point it to a folder of experiment YAMLs (with profiles/)")
     exp = argv[0]
@@ -590,6 +773,49 @@ def check_precision(runs: list[Run], device: str | None) -> None:
         raise SweepError(f"{len(bf16)} runs ask for bf16: {e}; in a sweep, precision=fp32") from None
 
 
+def absolute_paths(o: dict[str, str | None], cwd: Path | None = None) -> None:
+    """``data_dir`` (default ``$CAHER_DATA``, else ``data``), ``runs_dir`` and an ``sqlite:///`` or file store in
+    ``tracking_uri`` made absolute against ``cwd`` (the folder caher-sweep runs in), once, before anything reads
+    them: the runs train with the checkout as their working directory (``execute``), where a relative path
+    would name another folder. ``defs_dir`` is made absolute where it is read (``parse``)."""
+    from caher.tracking import absolute_uri
+
+    base = Path(cwd) if cwd is not None else Path.cwd()
+
+    def absolute(p: str) -> str:
+        return os.path.abspath(base / Path(p).expanduser())
+
+    o["data_dir"] = absolute(o["data_dir"] or os.environ.get("CAHER_DATA") or "data")
+    o["runs_dir"] = absolute(o["runs_dir"])
+    o["tracking_uri"] = absolute_uri(o["tracking_uri"], base)
+
+
+def print_where(sets: list[DemoSet], o: dict[str, str | None]) -> None:
+    """The plan's last lines: the demo sets built before any run starts, and where the runs, their MLflow
+    records and the report go."""
+    from caher.tracking import redact
+
+    data, profile, uri = Path(o["data_dir"]), o["profile"], o["tracking_uri"]
+    build = [f for ds in sets for f in ds.files_to_build()]
+    rel = [str(f.relative_to(data)) if f.is_relative_to(data) else str(f) for f in dict.fromkeys(build)]
+    if rel:
+        import textwrap
+
+        print(textwrap.fill(f"first builds {_plural(len(rel), 'demo set')} in {data}: {', '.join(rel)}", 110,
+                            initial_indent="  ", subsequent_indent="    ", break_on_hyphens=False))
+    elif sets:
+        print(f"  demo sets: the {len(sets)} it needs are in {data}")
+    print(f"  run dirs: {Path(o['runs_dir']) / profile}/<cell>/s<seed>")
+    at_home = Path.cwd().resolve() == ROOT and uri == f"sqlite:///{ROOT / 'mlruns.db'}"
+    ui = ("make mlflow-ui shows it" if at_home else f"mlflow ui --backend-store-uri {uri} shows it"
+          if uri.startswith(("sqlite:", "file:", "/")) else "")
+    print(f"  MLflow: experiment caher-{profile} in {redact(uri)}" + (f" ({ui})" if ui else ""))
+    out = Path("reports/out") / profile if at_home else Path.cwd() / "reports" / "out" / profile
+    report = (f"make report PROFILE={profile}" if at_home
+              else f"caher-report build --profile {profile} --tracking-uri {redact(uri)} --out {out}")
+    print(f"  report: {report} writes {out / 'index.html'}")
+
+
 def run_sweep(argv: list[str]) -> list[dict]:
     experiments, o = parse(argv)
     profile = load_yaml("profile", o["profile"])
@@ -601,7 +827,8 @@ def run_sweep(argv: list[str]) -> list[dict]:
         raise SweepError(f"jobs={o['jobs']!r} is not a number: use jobs=N with N >= 1 (0 = one per core)") from None
     if jobs < 1:
         raise SweepError(f"jobs={jobs}: use jobs=N with N >= 1 (0 = one per core)")
-    data_dir = o["data_dir"] or os.environ.get("CAHER_DATA", "data")
+    absolute_paths(o)
+    data_dir = o["data_dir"]
     rerun_changed, dry_run = flag(o["rerun_changed"]), flag(o["dry_run"])
     runs = plan_runs(experiments, o["profile"], o["runs_dir"], data_dir)
     if o["only"]:  # a subset of the methods, e.g. only=ddpgfd,gail to rerun two of them
@@ -640,24 +867,40 @@ def run_sweep(argv: list[str]) -> list[dict]:
     if seeds_per_job < 1:
         raise SweepError(f"seeds_per_job={spj}: use a whole number >= 1 (1 = one seed per process; e.g. 3 trains "
                          "a cell's 3 seeds in one process)")
-    todo = print_plan(runs, experiments, o["profile"], profile, jobs, o["launcher"], rerun_changed, seeds_per_job)
+    here = None
+    if flag(o["probe"]) and "update_ms" in (profile.get("probe_ref") or {}) and o["launcher"] == "local":
+        from experiments.probe import probe
+
+        here = probe(precision_of(runs[0]) if runs else "fp32")  # a few seconds: this machine's speed, for the estimate
+    todo = print_plan(runs, experiments, o["profile"], profile, jobs, o["launcher"], rerun_changed, seeds_per_job, here)
+    sets, demo_paths = demo_sets([r for job in todo for r in job.runs], profile, data_dir)
+    print_where(sets, o)
     if dry_run or not todo:
         return []
     init_store(o["tracking_uri"], f"caher-{o['profile']}")
-    demo_paths = prepare_demos([r for job in todo for r in job.runs], profile, data_dir, workers=os.cpu_count() or 1)
+    build_demo_sets(sets, workers=os.cpu_count() or 1)
     slurm = {"partition": o["slurm_partition"], "time_min": o["slurm_time_min"], "cpus": 1}
     t0 = time.time()
     results = launch(todo, o["profile"], jobs, o["launcher"], o["tracking_uri"], o["data_dir"], demo_paths,
                      o["runs_dir"], slurm)
     failed = [r for r in results if r["rc"] != 0]
-    print(f"caher-sweep: {len(results) - len(failed)} of {len(results)} runs ended well in {(time.time() - t0) / 60:.1f} min"
+    took = duration(time.time() - t0, about=False)
+    print(f"caher-sweep: {len(results) - len(failed)} of {len(results)} runs ended well in {took}"
           + (f"; {len(failed)} failed (rerun the same command to restart them)" if failed else ""))
     return results
 
 
 def main() -> None:
+    argv = sys.argv[1:]
+    if not argv or wants_help(argv):
+        defs = next((a.partition("=")[2] for a in argv if a.startswith("defs_dir=")), "")
+        global HERE
+        HERE = Path(defs).expanduser().absolute() if defs and Path(defs).is_dir() else BUILTIN
+        # with no arguments the same text, as an error (exit 2): nothing was asked for
+        print(usage(), file=sys.stdout if argv else sys.stderr)
+        sys.exit(0 if argv else 2)
     try:
-        results = run_sweep(sys.argv[1:])
+        results = run_sweep(argv)
     except SweepError as e:
         print(f"caher-sweep: error: {e}", file=sys.stderr)
         sys.exit(2)

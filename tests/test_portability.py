@@ -113,3 +113,26 @@ def test_a_sweep_targets_report_reads_the_store_the_sweep_wrote_to():
     assert "tracking_uri=http://127.0.0.1:5050" in out and "--tracking-uri http://127.0.0.1:5050" in out
     report = next(x for x in make_n("reproduce-table1", "PROFILE=smoke").splitlines() if "caher-report build" in x)
     assert "--tracking-uri" not in report  # the default store, as the sweep's
+
+
+def test_the_plan_scales_the_profiles_epoch_times_to_the_machine_it_runs_on():
+    from experiments.sweep import epoch_seconds, estimate_basis
+
+    ref = {"update_ms": 10.0, "step_ms": 1.0, "cpu": "CPU A"}
+    profile = {"epoch_s": {"default": 100, "gail": 20}, "probe_ref": ref, "update_share": {"default": 0.8, "gail": 0.25}}
+    assert epoch_seconds(profile, None) == {"default": 100.0, "gail": 20.0}  # not probed: as written
+    assert epoch_seconds(profile, dict(ref)) == {"default": 100.0, "gail": 20.0}  # the same machine
+    slow = {"update_ms": 200.0, "step_ms": 1.0, "cpu": "CPU B"}  # updates 20x slower (bf16 emulated, say)
+    got = epoch_seconds(profile, slow)
+    assert got["default"] == pytest.approx(100 * (0.8 * 20 + 0.2)) and got["gail"] == pytest.approx(20 * (0.25 * 20 + 0.75))
+    assert "CPU A" in estimate_basis(profile, slow) and "CPU B" in estimate_basis(profile, slow)
+    assert "0.05x" in estimate_basis(profile, slow)  # updates 0.05x as fast here
+    assert "not scaled" in estimate_basis({"probe_ref": {"cpu": "CPU A"}}, slow)
+    assert "not recorded" in estimate_basis({}, slow)
+
+
+def test_the_probe_measures_updates_and_env_steps_here():
+    from experiments.probe import probe
+
+    p = probe(updates=3, steps=20)
+    assert p["update_ms"] > 0 and p["step_ms"] > 0 and p["cpu"] == hardware.describe()

@@ -54,13 +54,44 @@ def actor_weights(run_dir):
     return policy.load(run_dir)  # loads as a single-seed policy
 
 
+# Stacked against alone is two code paths whose matmuls may run other kernels: a K-seed baddbmm against one
+# seed's addmm. On a CPU with AVX-512/AMX (oneDNN, MKL) they agreed bit for bit; with AVX2 kernels (an AVX2-only
+# AMD EPYC, or ATEN_CPU_CAPABILITY=avx2 DNNL_MAX_CPU_ISA=AVX2 MKL_ENABLE_INSTRUCTIONS=AVX2 elsewhere) they
+# differ in the last bits, and the differences grow with the updates. Measured on this test's 10 updates with
+# AVX2 kernels, the largest over td3_caher, td3_caher_bc and ddpg_her: 1.6e-7 absolute in a metric, 3.6e-6 in
+# a weight, 3.2e-8 in an Adam moment (relative differences are large only on entries near zero). The
+# tolerances hold those with a margin of 10-30x and stay far below what another seed, batch or noise draw
+# gives (weights 1e-1 apart: checked at the end of the test). Counts and generator states stay exact.
+STACKED_RTOL = 1e-3
+STACKED_ATOL = {"metric": 2e-6, "weight": 1e-4, "adam": 1e-6}
+
+
+def assert_curves_close(got: list[dict], want: list[dict], what) -> None:
+    """Same metrics, same epochs; counts exact, floats to STACKED_RTOL."""
+    assert len(got) == len(want), what
+    for g, w in zip(got, want):
+        assert set(g) == set(w), what
+        for k in g:
+            if isinstance(w[k], float) and not float(w[k]).is_integer():
+                assert g[k] == pytest.approx(w[k], rel=STACKED_RTOL, abs=STACKED_ATOL["metric"]), (what, k)
+            else:
+                assert g[k] == w[k], (what, k)
+
+
+def assert_tensor_close(a: torch.Tensor, b: torch.Tensor, atol: float, what) -> None:
+    if not torch.is_floating_point(a):
+        assert torch.equal(a, b), what
+        return
+    torch.testing.assert_close(b, a, rtol=STACKED_RTOL, atol=atol, msg=lambda m: f"{what}: {m}")
+
+
+@pytest.mark.kernels
 @pytest.mark.parametrize("algo", ["td3_caher", "td3_caher_bc", "ddpg_her"])
-def test_a_seed_of_a_k_seed_job_equals_that_seed_run_alone_bit_for_bit_at_fp32(tmp_path, demos, monkeypatch, algo):
+def test_a_seed_of_a_k_seed_job_equals_that_seed_run_alone_at_fp32(tmp_path, demos, monkeypatch, algo):
     """Each seed's curve, checkpointed networks and Adam moments in a K=2 job (seeds 3, 4) are those of the seed
-    run alone, exactly: the stacked baddbmm slices equal the single-seed addmm/Linear on this CPU, Adam and polyak
-    are elementwise, and each seed draws its batches, smoothing noise, env and exploration seeds from its own
-    generators. (Another BLAS could block the batched matmul differently; then this equality would need a
-    tolerance.)"""
+    run alone, to the kernels' rounding (STACKED_RTOL): Adam and polyak are elementwise, and each seed draws its
+    batches, smoothing noise, env and exploration seeds from its own generators, so only the matmul kernels may
+    differ. Update counts and generator states are exact."""
     monkeypatch.chdir(tmp_path)
     # 3 eval episodes per seed: the job's 6 go through its 4 envs in two chunks
     job = run_job(tmp_path, demos, tmp_path / "job", "seed=3", "train.seeds_per_process=2", "train.vector_env=inline",
@@ -70,19 +101,22 @@ def test_a_seed_of_a_k_seed_job_equals_that_seed_run_alone_bit_for_bit_at_fp32(t
         alone = run_alone(tmp_path, demos, tmp_path / f"alone{seed}", seed, "train.vector_env=inline",
                           "train.eval_episodes=3", algo=algo)
         got = curves([h[j] for h in job.history])
-        assert got == curves(alone.history), seed
+        assert_curves_close(got, curves(alone.history), seed)
         assert got[-1]["train/critic_loss"] > 0 and len(got) == 2
         a = checkpoint.load(tmp_path / f"alone{seed}" / "checkpoint.pt")["algo"]["agent"]
         b = checkpoint.load(tmp_path / "job" / f"s{seed}" / "checkpoint.pt")["algo"]["agent"]
         for net in ("actor", "critic", "actor_target", "critic_target"):
             for key in a[net]:
-                assert torch.equal(a[net][key], b[net][key]), (seed, net, key)
+                assert_tensor_close(a[net][key], b[net][key], STACKED_ATOL["weight"], (seed, net, key))
         for opt in ("actor_opt", "critic_opt"):
             for i, st in a[opt]["state"].items():
                 for key in ("exp_avg", "exp_avg_sq", "step"):
-                    assert torch.equal(st[key], b[opt]["state"][i][key]), (seed, opt, i, key)
+                    assert_tensor_close(st[key], b[opt]["state"][i][key], STACKED_ATOL["adam"], (seed, opt, i, key))
         assert a["updates"] == b["updates"] == 2 * 5
         assert torch.equal(a["gen"], b["gen"])
+    # what a real difference looks like: the job's two seeds' actors, far outside the tolerance
+    w3, w4 = (checkpoint.load(tmp_path / "job" / f"s{s}" / "checkpoint.pt")["algo"]["agent"]["actor"] for s in (3, 4))
+    assert max(float((w3[k] - w4[k]).abs().max()) for k in w3) > 100 * STACKED_ATOL["weight"]
 
 
 def test_k3_job_gives_three_mlflow_runs_with_the_tags_params_and_metrics_of_single_seed_runs(tmp_path, demos, monkeypatch):
@@ -94,14 +128,16 @@ def test_k3_job_gives_three_mlflow_runs_with_the_tags_params_and_metrics_of_sing
     alone = mlflow.search_runs(experiment_names=["alone"])
     assert len(job) == 3 and list(job["status"]) == ["FINISHED"] * 3
     assert list(job["tags.caher.seed"]) == ["0", "1", "2"] and list(job["params.seed"]) == ["0", "1", "2"]
-    assert list(job["tags.mlflow.runName"]) == [f"td3_caher-push-s{s}" for s in range(3)]
-    assert list(job["tags.run_dir"]) == [str(tmp_path / "job" / f"s{s}") for s in range(3)]
+    assert list(job["tags.mlflow.runName"]) == [f"{job['tags.caher.cell'][0]}/s{s}" for s in range(3)]
+    assert job["tags.caher.cell"][0].startswith("td3_caher/push/")
+    assert list(job["tags.caher.run_dir"]) == [str(tmp_path / "job" / f"s{s}") for s in range(3)]
     cols = lambda df, pre: {c for c in df.columns if c.startswith(pre)}  # noqa: E731
     assert cols(job, "metrics.") == cols(alone, "metrics.") and "metrics.eval/success_rate" in cols(job, "metrics.")
     assert cols(job, "params.") == cols(alone, "params.")
     tags = {c for c in cols(alone, "tags.") if not c.startswith("tags.mlflow.log-model")}
     assert tags <= cols(job, "tags.")
-    shared = [c for c in tags if c.startswith("tags.caher.") and c != "tags.caher.seed"] + ["tags.mlflow.user", "tags.algo"]
+    per_seed = ("tags.caher.seed", "tags.caher.run_dir")
+    shared = [c for c in tags if c.startswith("tags.caher.") and c not in per_seed] + ["tags.mlflow.user"]
     for col in shared:
         assert set(job[col]) == {alone[col][0]}, col
     for key in ("train.seeds_per_process",):  # the one param that says how it ran
@@ -213,6 +249,7 @@ def history(run_id):
     return {k: sorted((m.step, m.value) for m in client.get_metric_history(run_id, k)) for k in keys}
 
 
+@pytest.mark.kernels
 def test_sigkill_mid_epoch_then_resume_of_a_k_seed_job_is_exact(tmp_path, demos):
     """A K=2 job SIGKILLed in epoch 2 and resumed by its run dir logs every metric of every seed once, equal to
     an uninterrupted job's; the seed dirs' files are single-seed files."""

@@ -121,7 +121,7 @@ def test_cells_shared_by_table1_and_table2_are_planned_once(tmp_path, capsys):
     sweep.run_sweep(["table1,table2", "profile=smoke", f"runs_dir={tmp_path}/runs", "dry_run=true"])
     out = capsys.readouterr().out
     # 10 cells in table1, 10 in table2, ddpg and ddpg_her x 2 tasks shared
-    assert "16 runs = 16 cells x 1 seeds" in out
+    assert "16 runs = 16 cells x 1 seed;" in out
     runs = sweep.plan_runs(["table1", "table2"], "smoke", tmp_path / "runs")
     by_cell = {r.cell: r for r in runs}
     assert len(by_cell) == len(runs) == 16
@@ -202,7 +202,7 @@ def test_seeds_per_job_trains_a_cells_seeds_in_one_process_and_resumes_the_job_a
     d = defs(tmp_path, epochs=1, seeds=(0, 1, 2))
     (d / "tiny.yaml").write_text(yaml.safe_dump({"methods": ["td3_her"], "tasks": ["reach"], "axes": {}}))
     p = sweep_cli(tmp_path, "tiny", "profile=tiny", "jobs=1", "seeds_per_job=2", f"defs_dir={d}")
-    assert "2 processes for 3 runs (2 runs in 1 stacked-seed jobs of up to 2 seeds" in p.stdout, p.stdout
+    assert "3 runs to train in 2 processes: 1 trains a cell's seeds together (2 runs, up to 2 a process)" in p.stdout, p.stdout
     df = store_runs(tmp_path)
     assert len(df) == 3 and set(df["status"]) == {"FINISHED"} and sorted(df["tags.caher.seed"]) == ["0", "1", "2"]
     cell = tmp_path / "runs/tiny/td3_her/reach/none/n0/r-/l0"
@@ -215,7 +215,7 @@ def test_seeds_per_job_trains_a_cells_seeds_in_one_process_and_resumes_the_job_a
     prof["epochs"] = {"push": 2, "reach": 2}
     (d / "profiles/tiny.yaml").write_text(yaml.safe_dump(prof))
     again = sweep_cli(tmp_path, "tiny", "profile=tiny", "jobs=1", "seeds_per_job=2", f"defs_dir={d}")
-    assert "to resume 3" in again.stdout and "2 processes for 3 runs" in again.stdout, again.stdout
+    assert "to resume 3" in again.stdout and "3 runs to train in 2 processes" in again.stdout, again.stdout
     df2 = store_runs(tmp_path)
     assert len(df2) == 3 and set(df2["run_id"]) == set(df["run_id"]) and set(df2["status"]) == {"FINISHED"}
     client = mlflow.tracking.MlflowClient()
@@ -228,11 +228,11 @@ def test_device_cuda_stacks_a_cells_seeds_and_reaches_every_command(tmp_path, ca
     and on the resume command; no device= leaves the profile's grouping and the commands as they were."""
     sweep.run_sweep(["table1", "profile=paper", "device=cuda", f"runs_dir={tmp_path}/runs", "dry_run=true"])
     out = capsys.readouterr().out
-    assert "30 runs in 6 stacked-seed jobs of up to 5 seeds" in out and "device=cuda" in out
+    assert "6 train a cell's seeds together (30 runs, up to 5 a process)" in out and "device=cuda" in out
     sweep.run_sweep(["table1", "profile=paper", "device=cuda", "seeds_per_job=1", f"runs_dir={tmp_path}/runs", "dry_run=true"])
-    assert "50 processes for 50 runs (one seed per process)" in capsys.readouterr().out
+    assert "50 runs to train in 50 processes: one run each" in capsys.readouterr().out
     sweep.run_sweep(["table1", "profile=paper", f"runs_dir={tmp_path}/runs", "dry_run=true"])
-    assert "device" not in capsys.readouterr().out
+    assert "device=" not in capsys.readouterr().out  # (the tmp path's name holds "device")
     r = sweep.plan_runs(["table1"], "paper", tmp_path / "runs")[0]
     assert not any(a.startswith("device=") for a in sweep.command(r, "paper", 1, "sqlite:///m.db", None, None, fresh=True))
     r.device = "cuda"

@@ -19,9 +19,16 @@ demo_cap: null
 seeds_per_job: 3
 overrides:
   - train.updates_per_cycle=40
-# Seconds per epoch of one run alone, two processes side by side, one torch thread each, on the CPU that
-# `epoch_cpu` names; the plan scales them to the machine it runs on (experiments/probe.py). A 3-seed job's
-# epoch is 3 x stacked_epoch_cost x epoch_s.
-epoch_s: {default: 31, gail: 15, ddpgfd: 34}
-stacked_epoch_cost: 0.86
+# Seconds per epoch of one run, two processes side by side, one torch thread each, measured in this profile's
+# Table 1 sweep on a 2-core AMD EPYC (AVX2 only, fp32): DDPGfD 50-55 s, GAIL 15 s per epoch alone; a 3-seed
+# td3_caher job 122 s and a ddpg_her job 114 s per epoch (40.6 and 38.1 s per seed). stacked_epoch_cost 0.9:
+# stacked 3 at a time, an fp32 update costs 1/1.15 per seed there (benchmarks/bench_seeds.py --ks 1 3,
+# 16.5 against 14.2 ms), and updates are ~0.78 of an epoch; so one seed alone is ~45 s (td3_caher) and ~42 s
+# (ddpg, ddpg_her) per epoch. probe_ref is that machine's probe (experiments/probe.py) beside the sweep, and
+# update_share each method's time/update_s over its wall time in those runs: the plan scales epoch_s to the
+# machine it runs on.
+epoch_s: {default: 45, ddpg: 42, ddpg_her: 42, ddpgfd: 52, gail: 15}
+stacked_epoch_cost: 0.9
+probe_ref: {update_ms: 16.0, step_ms: 1.3, cpu: "AMD EPYC, 2 cores, kernels AVX2, bf16 units: none"}
+update_share: {default: 0.79, ddpg: 0.78, ddpg_her: 0.76, ddpgfd: 0.82, gail: 0.34}
 start_s: 10
