@@ -1,31 +1,38 @@
-"""Everything a report holds, built from the tidy table (and, for Figures 14-15, the store's artifacts)."""
+"""Everything a report holds, built from the tidy table, the chance-floor table (reports.floor) and, for Figures
+14-15, the trajectory table (reports.trajectories; extracted from the store's artifacts, or read beside a CSV)."""
 
 from __future__ import annotations
 
 import datetime as _dt
 import os
 import platform
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
+from . import claims as claims_lib
 from . import figures, paper, tables
-from .gather import eval_states, write_csv
+from . import floor as floor_lib
+from . import trajectories as traj_lib
+from .gather import write_csv
 from .paper import COLOR, EXTRA_COLORS, FIGURES, LABEL, MAKE_TARGET
 from .stats import StatsConfig, seed_wall_time_s
+
+ROOT = Path(__file__).resolve().parents[1]  # the project
 
 
 @dataclass
 class Entry:
     """One item of the index: a figure or a table, or why it is missing."""
 
-    kind: str  # figure | table
+    kind: str  # figure | table | claims
     title: str
     reproduces: str
     files: list[Path] = field(default_factory=list)
-    missing: str = ""  # why it was not built
+    missing: str = ""  # why it was not built, naming the command that builds it
     note: str = ""  # what a built item lacks
     markdown: str = ""  # a table's Markdown
     html: str = ""  # a table's HTML
@@ -62,7 +69,43 @@ def missing(experiment: str, profile: str, what: str) -> str:
     return f"no finished runs of the {experiment} grid for {what}: run `make {MAKE_TARGET[experiment]} PROFILE={profile}`"
 
 
-def provenance(df: pd.DataFrame, info: dict) -> dict:
+# ---- provenance --------------------------------------------------------------------------------------------
+
+def shown_path(p: str | Path) -> str:
+    """A path as the project sees it: relative to the project where it lies inside, else its name only."""
+    p = Path(p)
+    try:
+        return p.resolve().relative_to(ROOT).as_posix()
+    except ValueError:
+        return f"<outside the project>/{p.name}"
+
+
+def shown_uri(uri: str) -> str:
+    """A store URI without machine paths (a SQLite file as ``shown_path``) or credentials."""
+    m = re.match(r"^(sqlite:///)(.*)$", uri)
+    if m:
+        return m.group(1) + shown_path(m.group(2))
+    return re.sub(r"//[^/@]*@", "//<redacted>@", uri)
+
+
+def this_cpu() -> str:
+    from caher.hardware import cpu_model  # /proc/cpuinfo's "model name", or platform's
+
+    return f"{cpu_model()}, {os.cpu_count()} CPUs"
+
+
+def runs_cpu(df: pd.DataFrame, from_store: bool) -> str:
+    """The CPU the runs trained on: the runs' own record (tag ``caher.cpu``) where they carry one; for a store
+    read here, this machine's; for a CSV without the record, unknown."""
+    cpus = sorted(set(df["cpu"]) - {""}) if "cpu" in df else []
+    if cpus:
+        return "; ".join(cpus)
+    if from_store:
+        return f"{this_cpu()} (this machine's; the runs do not record theirs)"
+    return "unknown (the CSV does not record the machine that made the runs)"
+
+
+def provenance(df: pd.DataFrame, info: dict, ctx: tables.Context, floor_path: Path) -> dict:
     runs = df.assign(wall_seed=seed_wall_time_s(df)).groupby("run_id").agg(
         wall=("wall_seed", "max"), commit=("git_commit", "first"), dirty=("git_dirty", "first"), seed=("seed", "first"),
         epochs=("epoch", "max"))
@@ -70,6 +113,8 @@ def provenance(df: pd.DataFrame, info: dict) -> dict:
     from caher.tracking import git_state
 
     commit, dirty = git_state()
+    floor_line = (f"{shown_path(floor_path)} ({', '.join(f'{t}: {floor_lib.describe(ctx.floor, t)}' for t in paper.TASKS)})"
+                  if ctx.floor is not None else f"none ({shown_path(floor_path)} missing: `caher-report floor`)")
     return {
         "profile": info.get("profile", ""),
         "source": info.get("source", ""),
@@ -79,29 +124,48 @@ def provenance(df: pd.DataFrame, info: dict) -> dict:
         "epochs per run": ", ".join(str(e) for e in sorted(runs["epochs"].unique())),
         "runs' git commits": ", ".join(f"{c[:10] or 'unknown'} ({n} runs)" for c, n in commits.items()),
         "runs with a dirty tree": int((runs["dirty"] == "true").sum()),
+        "runs' CPU": runs_cpu(df, info.get("from_store", False)),
+        "chance floor": floor_line,
         "report's git commit": f"{commit[:10]}{' (dirty)' if dirty else ''}",
         "date": _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
-        "machine": f"{platform.node()} ({platform.platform()}, {os.cpu_count()} CPUs, Python {platform.python_version()})",
+        "report built on": f"{this_cpu()}, {platform.system()} {platform.machine()}, Python {platform.python_version()}",
         "total compute time": f"{np.nansum(runs['wall']) / 3600:.2f} h (sum of the runs' final wall time per seed)",
     }
 
 
-def build(df: pd.DataFrame, info: dict, out: Path, cfg: StatsConfig, uri: str | None = None, episode: int = 0) -> Report:
-    """Write the tidy CSV, the tables (.md, .csv) and Figures 2-15 (.png, .pdf) under ``out``. ``uri`` is the
-    store to read Figures 14-15's artifacts from; without one (a build from CSV) they are skipped."""
+def smoke_note(df: pd.DataFrame, profile: str) -> str | None:
+    """A line at the top of a report whose runs cannot learn (the smoke profile, or one epoch per run)."""
+    if profile == "smoke" or int(df.groupby("run_id")["epoch"].max().max()) <= 1:
+        return ("These runs learn nothing: the smoke profile (or one epoch per run) checks that training, logging and "
+                "this report work, and no number below says anything about the methods. Run `make reproduce-table1 "
+                "PROFILE=quick` for the methods' ordering.")
+    return None
+
+
+# ---- the report --------------------------------------------------------------------------------------------
+
+def build(df: pd.DataFrame, info: dict, out: Path, cfg: StatsConfig, trajectories: pd.DataFrame | None = None,
+          floor_path: Path | None = None, formats=("png", "pdf"), write_runs: bool = True) -> Report:
+    """Write the tidy CSV, the tables (.md, .csv), the claims and Figures 2-15 under ``out``. ``trajectories``:
+    the λ grid's trajectory table (reports.trajectories), or None where there is none; ``info["traj_missing"]``
+    then says how to make it."""
     out.mkdir(parents=True, exist_ok=True)
     profile = info.get("profile", "PROFILE")
+    floor_path = Path(floor_path) if floor_path is not None else floor_lib.DEFAULT_PATH
+    ctx = tables.Context(cfg, profile, floor_lib.read(floor_path))
     entries, notes = [], []
-    write_csv(df, out / "runs.csv")
+    top = smoke_note(df, profile)
+    if top:
+        notes.append(top)
+    if write_runs:
+        write_csv(df, out / "runs.csv")
     entries.append(Entry("table", "Tidy table: one row per (run, epoch)", "the input of every table and of Figures 2-13",
                          [out / "runs.csv"]))
     extras: list[str] = []
 
     # ---- Tables 1-2 and Figures 2-5
-    t1, g1 = tables.method_table(df, "table1", cfg)
-    t1.claims = tables.table1_claims(g1, cfg)
-    t2, g2 = tables.method_table(df, "table2", cfg)
-    t2.claims = tables.table2_claims(g1, g2, cfg)
+    t1, g1 = tables.method_table(df, "table1", ctx)
+    t2, g2 = tables.method_table(df, "table2", ctx)
     lacking = {}
     for t, g, exp in ((t1, g1, "table1"), (t2, g2, "table2")):
         for task in paper.TASKS:
@@ -124,15 +188,15 @@ def build(df: pd.DataFrame, info: dict, out: Path, cfg: StatsConfig, uri: str | 
             continue
         lines = [(LABEL.get(a, a), _color(a, extras), c) for a, c in g.items()]
         rate = demo_rate(tables.method_rows(df, fig.experiment, fig.task))
-        files = figures.learning_curves(fig, lines, rate, cfg, out)
-        files += figures.learning_curves(fig, lines, rate, cfg, out, x="env_steps")
+        files = _curve_files(fig, lines, rate, ctx, out, formats)
         entries.append(Entry("figure", _fig_title(fig), fig.caption, files, note=lacking.get((fig.experiment, fig.task), "")))
 
-    # ---- grids: demo count (Figures 6-9), ratio (10-13), action loss (table; Figures 14-15)
-    for exp, kind, claims in (("demos", "count", tables.count_claims), ("ratio", "ratio", tables.ratio_claims)):
-        t, groups = tables.grid_table(df, exp, cfg)
+    # ---- grids: demo count (Figures 6-9), ratio (10-13)
+    grid_groups = {}
+    for exp, kind in (("demos", "count"), ("ratio", "ratio")):
+        t, groups = tables.grid_table(df, exp, ctx)
+        grid_groups[exp] = groups
         if len(t.numbers):
-            t.claims = claims(groups, cfg)
             entries.append(_table_entry(t, out))
         else:
             entries.append(Entry("table", t.title, t.reproduces, missing=missing(exp, profile, t.title)))
@@ -147,75 +211,98 @@ def build(df: pd.DataFrame, info: dict, out: Path, cfg: StatsConfig, uri: str | 
             colors = paper.GRID_COLORS
             lines = [(v if exp == "ratio" else label(v), colors[order.index(v) % len(colors)], c) for v, c in g.items()]
             rate = demo_rate(tables.grid_rows(df, exp, fig.task, fig.quality))
-            files = figures.learning_curves(fig, lines, rate, cfg, out)
-            files += figures.learning_curves(fig, lines, rate, cfg, out, x="env_steps")
-            entries.append(Entry("figure", _fig_title(fig), fig.caption, files))
+            entries.append(Entry("figure", _fig_title(fig), fig.caption, _curve_files(fig, lines, rate, ctx, out, formats)))
 
-    tj, gj = tables.grid_table(df, "lambda", cfg)
+    # ---- the action-loss grid: table, Figures 14-15 and the smoothness figure
+    lam_rows = tables.grid_rows(df, "lambda", "pick_and_place", "high")
+    traj = trajectories
+    if traj is not None and len(traj):
+        traj = traj[traj["run_id"].isin(set(lam_rows["run_id"]))]
+    if traj is not None and len(traj) and Path(info.get("traj_source", "")).resolve() != (out / traj_lib.FILE).resolve():
+        traj_lib.write(traj, out / traj_lib.FILE)
+        traj = traj_lib.read(out / traj_lib.FILE)  # the numbers a rebuild from the written table gives
+    per_run = traj_lib.per_run(traj) if traj is not None and len(traj) else None
+    if per_run is not None:
+        entries.append(Entry("table", "Trajectory table: one row per (run, evaluation episode, step)",
+                             "the input of Figures 14-15 and of the object's smoothness", [out / traj_lib.FILE]))
+    tj, gj = tables.grid_table(df, "lambda", ctx, per_run)
     if len(tj.numbers):
-        tj.claims = tables.lambda_claims(gj["jitter"], cfg)
         entries.append(_table_entry(tj, out))
     else:
-        entries.append(Entry("table", tj.title, tj.reproduces, missing=missing("lambda", profile, "the action-jitter table")))
-    entries += _lambda_figures(df, out, uri, profile, episode, notes)
-    return Report(out, entries, provenance(df, info), notes)
+        entries.append(Entry("table", tj.title, tj.reproduces, missing=missing("lambda", profile, "the action-loss table")))
+    traj_missing = info.get("traj_missing", f"caher-report trajectories --profile {profile} -o {shown_path(out)}/{traj_lib.FILE}")
+    entries += _lambda_figures(lam_rows, per_run, traj, gj["jitter"], ctx, out, profile, traj_missing, formats)
+
+    # ---- the paper's claims
+    verdicts = (claims_lib.table_claims(ctx, g1, g2) + claims_lib.count_claims(ctx, grid_groups["demos"])
+                + claims_lib.ratio_claims(ctx, grid_groups["ratio"]) + claims_lib.lambda_claims(ctx, gj, per_run, traj_missing))
+    md = claims_lib.markdown(verdicts, cfg)
+    (out / "claims.md").write_text(md)
+    claims_lib.frame(verdicts).to_csv(out / "claims.csv", index=False)
+    entries.insert(1, Entry("claims", "The paper's claims", "the paper's qualitative claims about Tables 1-2 and "
+                                                              "Figures 6-15", [out / "claims.md", out / "claims.csv"],
+                            markdown=md, html=claims_lib.html(verdicts, cfg, _html)))
+    return Report(out, entries, provenance(df, info, ctx, floor_path), notes)
+
+
+def _curve_files(fig, lines, rate, ctx: tables.Context, out: Path, formats) -> list[Path]:
+    floor = _figure_floor(fig.task, [c for *_, c in lines], ctx)
+    files = figures.learning_curves(fig, lines, rate, ctx.cfg, out, floor=floor, formats=formats)
+    return files + figures.learning_curves(fig, lines, rate, ctx.cfg, out, x="env_steps", floor=floor, formats=formats)
+
+
+def _figure_floor(task: str, cs: list, ctx: tables.Context) -> float | None:
+    """The zero action's mean success over the eval episodes of the figure's largest group."""
+    if not cs:
+        return None
+    c = max(cs, key=lambda c: (c.n, len(c.epochs)))
+    raw, _ = ctx.floor_raw(c, task)
+    return None if raw is None else float(raw.mean())
 
 
 def _fig_title(f) -> str:
     what = {"methods": "the methods", "count": "number of demos", "ratio": "demo:agent ratio",
-            "trajectory": "object trajectories per λ", "speed": "object speed per λ"}[f.kind]
-    q = f", {f.quality}-quality demos" if f.kind not in ("trajectory", "speed") else ""
+            "trajectory": "the object's motion per λ", "speed": "object speed per λ",
+            "smoothness": "the object's smoothness per λ (beyond the paper)"}[f.kind]
+    q = f", {f.quality}-quality demos" if f.kind in ("methods", "count", "ratio") else ""
     return f"Figure {f.num}: {paper.TASK_LABEL[f.task]}{q}, {what}"
 
 
 def _table_entry(t: tables.Table, out: Path) -> Entry:
     files = t.write(out)
-    html = t.html()
-    claims = "".join(f"<li>{_html(c.text)}: <b class='{c.answer.split()[0]}'>{c.answer}</b> "
-                     f"<small>({_html(c.detail)})</small></li>" for c in t.claims)
-    if claims:
-        html += f"<p>Does the paper's claim hold (from the 95 % intervals over seeds)?</p><ul>{claims}</ul>"
-    html += "".join(f"<p class='note'>{_html(n)}</p>" for n in t.notes)
+    html = t.html() + "".join(f"<p class='note'>{_html(n)}</p>" for n in t.notes)
     return Entry("table", t.title, t.reproduces, files, markdown=t.markdown(), html=html)
 
 
 def _html(s: str) -> str:
+    """Escaped text with `code` spans as <code>."""
     import html
 
-    return html.escape(s)
+    return re.sub(r"`([^`]+)`", r"<code>\1</code>", html.escape(s))
 
 
-def _lambda_figures(df: pd.DataFrame, out: Path, uri: str | None, profile: str, episode: int,
-                    notes: list[str]) -> list[Entry]:
-    figs = [f for f in FIGURES if f.kind in ("trajectory", "speed")]
-    if uri is None:
-        note = "Figures 14-15 need the runs' eval/epoch_NNNN.npz artifacts: skipped when building from a CSV."
-        notes.append(note)
-        return [Entry("figure", _fig_title(f), f.caption, missing=note) for f in figs]
-    task = figs[0].task
-    rows = tables.grid_rows(df, "lambda", task, figs[0].quality)
+def _lambda_figures(rows: pd.DataFrame, per_run, traj, jitter: dict, ctx: tables.Context, out: Path, profile: str,
+                    traj_missing: str, formats) -> list[Entry]:
+    figs = [f for f in FIGURES if f.kind in ("trajectory", "speed", "smoothness")]
     if rows.empty:
-        return [Entry("figure", _fig_title(f), f.caption, missing=missing("lambda", profile, f"Figure {f.num} ({task})"))
+        return [Entry("figure", _fig_title(f), f.caption, missing=missing("lambda", profile, f"Figure {f.num} ({f.task})"))
                 for f in figs]
-    # One run per λ: the lowest seed, at its last epoch (seed and epoch fix the evaluation episodes' starts).
-    pick = {}
-    for lam, g in rows.groupby("action_l2"):
-        seed = g["seed"].min()
-        r = g[g["seed"] == seed]
-        pick[lam] = (r["run_id"].iloc[0], int(r["epoch"].max()))
-    states = eval_states(uri, {run: ep for run, ep in pick.values()})
-    by_lam = {lam: states[run] for lam, (run, _) in pick.items() if run in states}
-    if not by_lam:
-        note = "no eval/epoch_NNNN.npz artifacts in the λ grid's runs"
-        return [Entry("figure", _fig_title(f), f.caption, missing=note) for f in figs]
-    lost = sorted(set(pick) - set(by_lam), key=float)
-    if lost:
-        notes.append(f"Figures 14-15: no eval artifact for λ = {', '.join(lost)}")
+    if per_run is None:
+        why = f"no trajectory table for the λ grid's runs: `{traj_missing}`"
+        return [Entry("figure", _fig_title(f), f.caption, missing=why) for f in figs]
+    steps = traj_lib.per_step(traj)
+    lost = sorted(set(rows["action_l2"]) - set(per_run["action_l2"]), key=float)
+    note = f"no trajectories of λ = {', '.join(lost)}" if lost else ""
+    jit = {lam: c.raw[:, -min(ctx.cfg.final_window, c.raw.shape[1]):].mean(axis=1)
+           for lam, c in jitter.get(("pick_and_place", "high"), {}).items()}
+    used = ", ".join(sorted(set(per_run["used"])))
     out_entries = []
     for f in figs:
-        draw = figures.trajectories if f.kind == "trajectory" else figures.speeds
-        files = draw(f, by_lam, out, episode)
-        seeds = sorted({int(rows.loc[rows['run_id'] == run, 'seed'].iloc[0]) for run, _ in pick.values()})
-        out_entries.append(Entry("figure", _fig_title(f), f"{f.caption} (seed {', '.join(map(str, seeds))}, "
-                                                               f"last epoch, evaluation episode {episode})", files))
+        if f.kind == "smoothness":
+            files = figures.smoothness(f, per_run, jit, ctx.cfg, out, formats)
+        else:
+            files = (figures.trajectories if f.kind == "trajectory" else figures.speeds)(f, steps, per_run, out, formats)
+        caption = (f"{f.caption} Every evaluation episode of each run's last epoch ({used}); seeds "
+                   f"{', '.join(map(str, sorted(per_run['seed'].unique())))}. {paper.ACTION_LOSS_FORM}")
+        out_entries.append(Entry("figure", _fig_title(f), caption, files, note=note))
     return out_entries

@@ -1,9 +1,11 @@
-"""caher-report: the paper's tables and figures from an MLflow store (or from an exported tidy CSV).
+"""caher-report: the paper's tables and figures from an MLflow store (or from exported tidy CSVs).
 
     caher-report build --profile quick [--tracking-uri URI] [--out reports/out/quick]
-    caher-report build --from runs.csv [--profile quick]      # Figures 14-15 need the store: skipped
+    caher-report build --from runs.csv [more.csv | a folder ...] [--profile quick]
     caher-report export --profile quick -o runs.csv
-    caher-report curves --from runs.csv --algo td3_caher        # per-seed success per epoch, markdown
+    caher-report trajectories --profile quick -o trajectories.csv.gz  # Figures 14-15's table, beside runs.csv
+    caher-report floor --from runs.csv                                 # the chance floor (needs the envs)
+    caher-report curves --from runs.csv --algo td3_caher               # per-seed success per epoch, markdown
 """
 
 from __future__ import annotations
@@ -14,8 +16,10 @@ import sys
 import warnings
 from pathlib import Path
 
+import pandas as pd
+
 from .gather import DEFAULT_URI, REPORT_TAG, ReportError, experiment_name, gather, read_csv, write_csv
-from .stats import StatsConfig
+from .stats import EMA_FORMS, StatsConfig
 
 
 def _uri(args) -> str:
@@ -28,21 +32,37 @@ def parser() -> argparse.ArgumentParser:
     store = argparse.ArgumentParser(add_help=False)
     store.add_argument("--profile", help="smoke | quick | paper: reads MLflow experiment caher-<profile>")
     store.add_argument("--tracking-uri", help=f"MLflow store (default: $MLFLOW_TRACKING_URI or {DEFAULT_URI})")
-    b = sub.add_parser("build", parents=[store], help="write tables, figures and index.html under --out")
-    b.add_argument("--from", dest="from_csv", metavar="CSV",
-                   help="build from a tidy CSV (caher-report export) instead of a store")
+    b = sub.add_parser("build", parents=[store], help="write tables, claims, figures and index.html under --out")
+    b.add_argument("--from", dest="from_csv", metavar="CSV", nargs="+",
+                   help="build from tidy CSVs (caher-report export) or folders holding runs.csv, their runs' union, "
+                        "instead of a store")
     b.add_argument("--out", help="output folder (default reports/out/<profile>)")
     b.add_argument("--no-log", action="store_true", help="do not log the report as an MLflow run")
-    b.add_argument("--bias-corrected", action="store_true", help="also show best performance by the bias-corrected EMA")
+    b.add_argument("--ema", choices=EMA_FORMS, default=StatsConfig.ema,
+                   help="eq. 20's start: bias-corrected (default) or anchored at the first value")
     b.add_argument("--beta", type=float, default=StatsConfig.beta, help="EMA weight of eq. 20 (default %(default)s)")
-    b.add_argument("--reps", type=int, default=StatsConfig.reps, help="bootstrap resamples (default %(default)s)")
+    b.add_argument("--threshold", type=float, default=StatsConfig.threshold,
+                   help="success level of 'env steps to threshold' (default %(default)s)")
     b.add_argument("--final-window", type=int, default=StatsConfig.final_window,
                    help="final success: mean of the last N epochs (default %(default)s)")
-    b.add_argument("--episode", type=int, default=0, help="evaluation episode drawn in Figures 14-15 (default 0)")
+    b.add_argument("--floor", help="chance-floor table (default reports/results/chance_floor.csv)")
+    b.add_argument("--trajectories", help="trajectory table for Figures 14-15 (default: trajectories.csv.gz beside "
+                                          "each --from CSV; from a store: extracted from its artifacts)")
+    b.add_argument("--formats", default="png,pdf", help="figure file formats (default %(default)s)")
     e = sub.add_parser("export", parents=[store], help="write the tidy per-(run, epoch) table as CSV")
     e.add_argument("-o", "--output", required=True, help="CSV path")
+    t = sub.add_parser("trajectories", parents=[store], help="write the λ grid's trajectory table (Figures 14-15)")
+    t.add_argument("-o", "--output", required=True, help="path, e.g. reports/results/quick/trajectories.csv.gz")
+    f = sub.add_parser("floor", help="compute the chance floor (zero action on the runs' eval episodes)")
+    f.add_argument("--from", dest="from_csv", metavar="CSV", nargs="*", default=[],
+                   help="tidy CSVs or folders: the (task, eval episodes, seed, epoch) sets their runs evaluated on")
+    f.add_argument("--eval-episodes", type=int, help="a grid instead: eval episodes per epoch")
+    f.add_argument("--seeds", default="0-4", help="the grid's seeds, e.g. 0-4 or 0,1,2 (default %(default)s)")
+    f.add_argument("--epochs", default="1-10", help="the grid's epochs (default %(default)s)")
+    f.add_argument("--tasks", default="push,pick_and_place", help="the grid's tasks (default %(default)s)")
+    f.add_argument("-o", "--output", help="the table to add to (default reports/results/chance_floor.csv)")
     c = sub.add_parser("curves", parents=[store], help="every run's success per epoch, a markdown row per seed")
-    c.add_argument("--from", dest="from_csv", metavar="CSV", help="a tidy CSV (caher-report export) instead of a store")
+    c.add_argument("--from", dest="from_csv", metavar="CSV", nargs="+", help="tidy CSVs instead of a store")
     c.add_argument("--algo", help="only this algo")
     c.add_argument("--threshold", type=float, default=0.9, help="first epoch at or above it (default %(default)s)")
     r = sub.add_parser("readme", help="regenerate the README's results section from a committed results folder")
@@ -52,44 +72,111 @@ def parser() -> argparse.ArgumentParser:
 
 
 def log_report(uri: str, profile: str, out: Path) -> str:
-    """Log the report's files as artifacts of one run named ``report`` (tag caher.report=true, which
-    reading leaves out) in the profile's experiment."""
+    """Log the report's files as artifacts of one run (tag caher.report=true, which reading leaves out) named
+    ``report-<UTC time>``, in an experiment of its own, ``caher-<profile>-reports``, so that the profile's
+    runs list holds only training runs. Returns the run's id."""
+    import time
+
     from mlflow.tracking import MlflowClient
 
-    from caher.tracking import git_state
+    from caher.tracking import git_state, open_experiment
 
     client = MlflowClient(tracking_uri=uri)
-    exp = client.get_experiment_by_name(experiment_name(profile))
+    exp = open_experiment(client, f"{experiment_name(profile)}-reports", uri, view=False)
     commit, dirty = git_state()
-    run = client.create_run(exp.experiment_id, run_name="report", tags={
+    name = time.strftime("report-%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+    run = client.create_run(exp.experiment_id, run_name=name, tags={
         REPORT_TAG: "true", "caher.profile": profile, "caher.git_commit": commit, "caher.git_dirty": str(dirty).lower()})
     client.log_artifacts(run.info.run_id, str(out))
     client.set_terminated(run.info.run_id, "FINISHED")
     return run.info.run_id
 
 
+# ---- reading several CSVs ------------------------------------------------------------------------------------
+
+def csv_files(args: list[str]) -> list[Path]:
+    """The CSVs named, a folder standing for every runs.csv under it."""
+    out = []
+    for a in args:
+        p = Path(a)
+        if p.is_dir():
+            found = sorted(p.rglob("runs.csv"))
+            if not found:
+                raise ReportError(f"no runs.csv under {a}: name a tidy CSV (caher-report export) or a results folder")
+            out += found
+        else:
+            out.append(p)
+    return out
+
+
+def read_union(paths: list[Path]) -> pd.DataFrame:
+    """The union of several tidy CSVs' runs. A run in two files (same run_id) counts once; two runs of the same
+    cell and seed are an error, since every table takes one run per cell and seed."""
+    frames = []
+    for p in paths:
+        df = read_csv(p)
+        frames.append(df.assign(_file=str(p)))
+    df = pd.concat(frames, ignore_index=True).drop_duplicates(["run_id", "epoch"])
+    runs = df.groupby("run_id").agg(cell=("cell", "first"), seed=("seed", "first"), file=("_file", "first"))
+    dup = runs[runs.duplicated(["cell", "seed"], keep=False)]
+    if len(dup):
+        (cell, seed), g = next(iter(dup.groupby(["cell", "seed"])))
+        raise ReportError(f"cell {cell} seed {seed} has two runs ({' and '.join(sorted(set(g['file'])))}): a report takes "
+                          f"one run per cell and seed; pass CSVs of different runs")
+    return df.drop(columns="_file")
+
+
 def _build(args) -> None:
-    from .build import build
+    from . import trajectories as traj_lib
+    from .build import build, shown_path
     from .index import write
 
-    cfg = StatsConfig(beta=args.beta, reps=args.reps, bias_corrected=args.bias_corrected, final_window=args.final_window)
+    cfg = StatsConfig(beta=args.beta, ema=args.ema, threshold=args.threshold, final_window=args.final_window)
+    formats = tuple(x.strip() for x in args.formats.split(",") if x.strip())
+    traj, traj_source = None, ""
     if args.from_csv:
-        df = read_csv(args.from_csv)
+        paths = csv_files(args.from_csv)
+        df = read_union(paths)
         profiles = sorted(set(df["profile"]) - {""})
         profile = args.profile or (profiles[0] if len(profiles) == 1 else "csv")
         if args.profile:
             df = df[df["profile"].isin([args.profile, ""])]
         if df.empty:
-            raise ReportError(f"no runs of profile {profile} in {args.from_csv}")
-        info, uri = {"profile": profile, "source": f"CSV {args.from_csv}", "skipped": {}}, None
+            raise ReportError(f"no runs of profile {profile} in {', '.join(map(str, paths))}")
+        out = Path(args.out or f"reports/out/{profile}")
+        same = [p for p in paths if p.resolve() == (out / "runs.csv").resolve()]
+        if same and len(paths) > 1:
+            raise ReportError(f"--out {out} would overwrite {same[0]}, one of the inputs: build the union into another folder")
+        info = {"profile": profile, "source": "CSV " + ", ".join(shown_path(p) for p in paths), "skipped": {}}
+        if args.trajectories:
+            found = [Path(args.trajectories)]  # read() names the fix where it does not exist
+        else:
+            found = list(dict.fromkeys(p.parent / traj_lib.FILE for p in paths if (p.parent / traj_lib.FILE).is_file()))
+        if found:
+            traj = pd.concat([traj_lib.read(p) for p in found], ignore_index=True)
+            traj_source = str(found[0]) if len(found) == 1 else ""
+        profile_arg = profile if profile != "csv" else "PROFILE"
+        info["traj_missing"] = (f"caher-report trajectories --profile {profile_arg} -o "
+                                f"{shown_path(paths[0].parent)}/{traj_lib.FILE}")
+        uri, write_runs = None, not (same and len(paths) == 1)
     else:
         if not args.profile:
             raise ReportError("build needs --profile (or --from CSV)")
         profile, uri = args.profile, _uri(args)
         df, info = gather(profile, uri)
-        info.update(profile=profile, source=f"MLflow {uri}, experiment {experiment_name(profile)}")
-    out = Path(args.out or f"reports/out/{profile}")
-    report = build(df, info, out, cfg, uri=uri, episode=args.episode)
+        from .build import shown_uri
+        from .tables import grid_rows
+
+        info.update(profile=profile, source=f"MLflow {shown_uri(uri)}, experiment {experiment_name(profile)}",
+                    from_store=True)
+        out = Path(args.out or f"reports/out/{profile}")
+        traj = traj_lib.extract(uri, grid_rows(df, "lambda", "pick_and_place", "high"))
+        if traj.empty:
+            traj = None
+            info["traj_missing"] = f"make sweep-lambda PROFILE={profile}"  # the trainer logs eval/epoch_NNNN.npz
+        write_runs = True
+    info["traj_source"] = traj_source
+    report = build(df, info, out, cfg, trajectories=traj, floor_path=args.floor, formats=formats, write_runs=write_runs)
     html, _ = write(report)
     built = [e for e in report.entries if not e.missing]
     print(f"{len(built)} of {len(report.entries)} figures and tables built from {report.provenance['finished runs']} "
@@ -98,7 +185,7 @@ def _build(args) -> None:
         if e.missing:
             print(f"  not built: {e.title}: {e.missing}")
     if uri is not None and not args.no_log:
-        print(f"logged as MLflow run {log_report(uri, profile, out)} (run name 'report') in {experiment_name(profile)}")
+        print(f"logged as MLflow run {log_report(uri, profile, out)} in experiment {experiment_name(profile)}-reports")
 
 
 def _export(args) -> None:
@@ -110,11 +197,70 @@ def _export(args) -> None:
     print(f"{df['run_id'].nunique()} finished runs, {len(df)} (run, epoch) rows -> {args.output} (skipped: {skipped})")
 
 
+def _trajectories(args) -> None:
+    from . import trajectories as traj_lib
+    from .tables import grid_rows
+
+    if not args.profile:
+        raise ReportError("trajectories needs --profile")
+    df, _ = gather(args.profile, _uri(args))
+    rows = grid_rows(df, "lambda", "pick_and_place", "high")
+    if rows.empty:
+        raise ReportError(f"no finished runs of the lambda grid in {experiment_name(args.profile)}: run "
+                          f"`make sweep-lambda PROFILE={args.profile}` first")
+    traj = traj_lib.extract(_uri(args), rows)
+    if traj.empty:
+        raise ReportError(f"the lambda grid's {rows['run_id'].nunique()} runs have no eval/epoch_NNNN.npz artifacts: "
+                          f"rerun `make sweep-lambda PROFILE={args.profile}`")
+    traj_lib.write(traj, args.output)
+    print(f"{traj['run_id'].nunique()} runs, {len(traj)} (run, episode, step) rows -> {args.output}")
+
+
+def _span(s: str) -> list[int]:
+    """'0-4' -> [0, 1, 2, 3, 4]; '0,2' -> [0, 2]."""
+    try:
+        out = []
+        for part in s.split(","):
+            a, _, b = part.partition("-")
+            out += list(range(int(a), int(b) + 1)) if b else [int(a)]
+        return out
+    except ValueError:
+        raise ReportError(f"{s!r} is not a list of numbers: write e.g. 0-4 or 0,1,2") from None
+
+
+def _floor(args) -> None:
+    from . import floor
+
+    keys = []
+    if args.from_csv:
+        keys.append(floor.wanted(read_union(csv_files(args.from_csv))))
+    if args.eval_episodes:
+        tasks = [t.strip() for t in args.tasks.split(",")]
+        bad = sorted(set(tasks) - set(floor.ENV_IDS))
+        if bad:
+            raise ReportError(f"--tasks {','.join(bad)}: use {','.join(floor.ENV_IDS)}")
+        keys.append(floor.grid(tasks, args.eval_episodes, _span(args.seeds), _span(args.epochs)))
+    if not keys:
+        raise ReportError("floor needs --from CSV or --eval-episodes N (with --seeds, --epochs)")
+    path = Path(args.output) if args.output else floor.DEFAULT_PATH
+    old = floor.read(path)
+    todo = floor.missing_keys(pd.concat(keys).drop_duplicates(), old)
+    if todo.empty:
+        print(f"{path}: already holds every (task, eval episodes, seed, epoch) asked for")
+        return
+    new = floor.compute(todo)
+    table = floor.merge(old, new)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    table.to_csv(path, index=False)
+    print(f"{len(new)} (task, eval episodes, seed, epoch) keys, {int(new['episodes'].sum())} zero-action episodes "
+          f"-> {path}")
+
+
 def _curves(args) -> None:
     from .tables import seed_curves_md
 
     if args.from_csv:
-        df = read_csv(args.from_csv)
+        df = read_union(csv_files(args.from_csv))
     elif args.profile:
         df, _ = gather(args.profile, _uri(args))
     else:
@@ -140,7 +286,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     warnings.filterwarnings("ignore", category=FutureWarning)
     try:
-        {"build": _build, "export": _export, "curves": _curves, "readme": _readme}[args.cmd](args)
+        {"build": _build, "export": _export, "trajectories": _trajectories, "floor": _floor, "curves": _curves,
+         "readme": _readme}[args.cmd](args)
     except ReportError as e:
         print(f"caher-report: error: {e}", file=sys.stderr)
         return 2

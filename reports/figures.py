@@ -1,6 +1,7 @@
 """Stage two, figures: learning curves as the paper draws them (Figures 2-13: epochs against success smoothed
-by eq. 20, one line per method or grid value, the demo set's success rate as a green dashed line), the same
-against env steps, and the object's trajectories and speed per action-loss weight λ (Figures 14-15)."""
+by eq. 20, one line per method or grid value, the demo set's success rate as a green dashed line, the chance
+floor as a grey dotted line), the same against env steps, and per action-loss weight λ the object's motion
+and speed over every evaluation episode (Figures 14-15) and its smoothness (beyond the paper)."""
 
 from __future__ import annotations
 
@@ -15,15 +16,15 @@ from matplotlib.ticker import MaxNLocator  # noqa: E402
 
 from . import paper  # noqa: E402
 from .paper import DEMO_COLOR, TASK_LABEL, Figure  # noqa: E402
-from .stats import Curves, StatsConfig, mean_band  # noqa: E402
+from .stats import Curves, StatsConfig, aggregate_name, interval, seed_band  # noqa: E402
 
 plt.rcParams.update({"figure.dpi": 110, "savefig.dpi": 150, "axes.grid": True, "grid.alpha": 0.3, "font.size": 10})
 
 
-def save(fig, path: Path) -> list[Path]:
-    """PNG and PDF of one figure."""
+def save(fig, path: Path, formats=("png", "pdf")) -> list[Path]:
+    """One figure in each of ``formats``."""
     out = []
-    for ext in ("png", "pdf"):
+    for ext in formats:
         p = path.with_suffix(f".{ext}")
         fig.savefig(p, bbox_inches="tight")
         out.append(p)
@@ -31,10 +32,13 @@ def save(fig, path: Path) -> list[Path]:
     return out
 
 
+FLOOR_COLOR = "0.45"
+
+
 def learning_curves(fig: Figure, lines: list[tuple[str, str, Curves]], demo_rate: float | None, cfg: StatsConfig,
-                    out: Path, x: str = "epoch") -> list[Path]:
+                    out: Path, x: str = "epoch", floor: float | None = None, formats=("png", "pdf")) -> list[Path]:
     """One learning-curve figure: ``lines`` are (label, colour, Curves); the mean over seeds of the smoothed
-    curves with a per-epoch bootstrap band over seeds (none with one seed)."""
+    curves with the range over seeds as a band (none with one seed); ``floor``: the chance floor's success."""
     f, ax = plt.subplots(figsize=(6.4, 4.0))
     n_epochs = max((len(c.epochs) for *_, c in lines), default=1)
     marker = "o" if n_epochs <= 12 else None  # a short run's points (one epoch is no line)
@@ -42,11 +46,13 @@ def learning_curves(fig: Figure, lines: list[tuple[str, str, Curves]], demo_rate
         mean = c.smooth.mean(axis=0)
         xs = c.epochs if x == "epoch" else np.nanmean(c.env_steps, axis=0)
         ax.plot(xs, mean, color=color, lw=1.8, marker=marker, ms=3.5, label=f"{label} ({c.n} seed{'s' if c.n != 1 else ''})")
-        lo, hi = mean_band(c.smooth, cfg)
+        lo, hi = seed_band(c.smooth)
         if np.isfinite(lo).any():
             ax.fill_between(xs, lo, hi, color=color, alpha=0.18, lw=0)
     if demo_rate is not None and np.isfinite(demo_rate):
         ax.axhline(demo_rate, color=DEMO_COLOR, ls="--", lw=1.5, label=f"demonstrations ({demo_rate:.3f})")
+    if floor is not None and np.isfinite(floor):
+        ax.axhline(floor, color=FLOOR_COLOR, ls=":", lw=1.5, label=f"chance floor, zero action ({floor:.2f})")
     ax.set_ylim(-0.02, 1.02)
     ax.set_xlabel("epoch" if x == "epoch" else "environment steps")
     if x != "epoch":
@@ -61,83 +67,102 @@ def learning_curves(fig: Figure, lines: list[tuple[str, str, Curves]], demo_rate
         else:
             ax.xaxis.set_major_locator(MaxNLocator(integer=True))
             ax.set_xlim(1, n_epochs)
-    ax.set_ylabel(f"success rate (EMA, β = {cfg.beta})")
+    ax.set_ylabel(f"success rate (EMA, β = {cfg.beta}, {'anchored' if cfg.ema == 'anchored' else 'bias-corrected'})")
     ax.set_title(f"Fig. {fig.num}: {TASK_LABEL[fig.task]}, {fig.quality}-quality demos" +
                  {"methods": "", "count": ", number of demos", "ratio": ", demo:agent ratio"}[fig.kind], fontsize=10)
     ax.legend(loc="center left", bbox_to_anchor=(1.01, 0.5), fontsize=8.5, frameon=False,
-              title={"ratio": "demo:agent ratio\n"}.get(fig.kind, "") + "seed mean, 95 % bootstrap band",
+              title={"ratio": "demo:agent ratio\n"}.get(fig.kind, "") + "seed mean, band: range over seeds",
               title_fontsize=8.5)
     name = fig.name if x == "epoch" else f"{fig.name}_steps"
-    return save(f, out / name)
+    return save(f, out / name, formats)
 
 
-def _episode(states: dict, episode: int) -> int:
-    return min(episode, len(states["object_pos"]) - 1)
+def _lam_color(lam: str) -> str:
+    return paper.LAMBDA_COLOR.get(lam, "gray")
 
 
-def trajectories(fig: Figure, states: dict[str, dict], out: Path, episode: int = 0) -> list[Path]:
-    """Figure 14: the object's path in one evaluation episode per λ (the same episode index, hence the same
-    start and goal when the runs share seed and epoch), the target as a red star."""
-    f = plt.figure(figsize=(11.5, 4.6))
-    ax3 = f.add_subplot(1, 2, 1, projection="3d")
-    ax2 = f.add_subplot(1, 2, 2)
-    goal = None
-    for lam in sorted(states, key=float):
-        s = states[lam]
-        i = _episode(s, episode)
-        p = s["object_pos"][i]
-        ok = "success" if s["success"][i] > 0 else "failed"
-        color = paper.LAMBDA_COLOR.get(lam, "gray")
-        label = f"λ = {lam} ({ok})"
-        # a circle at the start: an object that never moved still shows
-        ax3.plot(p[:, 0], p[:, 1], p[:, 2], color=color, lw=1.5, marker="o", markevery=[0], ms=5, label=label)
-        ax2.plot(p[:, 0], p[:, 2], color=color, lw=1.5, marker="o", markevery=[0], ms=5, label=label)
-        goal = s["desired_goal"][i, 0]
-    # Axes spanning at least 10 cm, without offsets: an object that never moved is a point, not noise at 1e-8 m.
-    pts = np.concatenate([s["object_pos"][_episode(s, episode)] for s in states.values()] + [goal[None]])
-    lo, hi = pts.min(axis=0), pts.max(axis=0)
-    mid, half = (lo + hi) / 2, np.maximum((hi - lo) / 2 * 1.1, 0.05)
-    for set_lim, k in ((ax3.set_xlim, 0), (ax3.set_ylim, 1), (ax3.set_zlim, 2)):
-        set_lim(mid[k] - half[k], mid[k] + half[k])
-    ax2.set_xlim(mid[0] - half[0], mid[0] + half[0])
-    ax2.set_ylim(mid[2] - half[2], mid[2] + half[2])
-    for a in (ax3.xaxis, ax3.yaxis, ax3.zaxis, ax2.xaxis, ax2.yaxis):
-        a.get_major_formatter().set_useOffset(False)
-    if goal is not None:
-        ax3.scatter([goal[0]], [goal[1]], [goal[2]], marker="*", s=220, color="red", label="target", depthshade=False)
-        ax2.scatter([goal[0]], [goal[2]], marker="*", s=220, color="red", label="target", zorder=5)
-    ax3.set_xlabel("x (m)")
-    ax3.set_ylabel("y (m)")
-    ax3.set_zlabel("z (m)", labelpad=8)
-    ax3.set_title("3-D path", fontsize=10)
-    ax2.set_xlabel("x (m)")
-    ax2.set_ylabel("z (m), height")
-    ax2.set_title("side view (x, z); dots mark the start", fontsize=10)
-    ax2.legend(loc="center left", bbox_to_anchor=(1.02, 0.5), fontsize=8.5, frameon=False)
-    any_s = next(iter(states.values()))
-    f.suptitle(f"Fig. {fig.num}: object trajectories, {TASK_LABEL[fig.task]}, evaluation episode {_episode(any_s, episode)} "
-               f"of epoch {any_s['epoch']}", fontsize=10)
-    f.subplots_adjust(wspace=0.45, top=0.85)
-    return save(f, out / fig.name)
+def _band(ax, xs, m: np.ndarray, color: str, label: str):
+    """Seed mean of (seeds x steps) ``m`` with the range over seeds."""
+    ax.plot(xs, m.mean(axis=0), color=color, lw=1.6, label=label)
+    lo, hi = seed_band(m)
+    if np.isfinite(lo).any():
+        ax.fill_between(xs, lo, hi, color=color, alpha=0.18, lw=0)
 
 
-def speeds(fig: Figure, states: dict[str, dict], out: Path, episode: int = 0) -> list[Path]:
-    """Figure 15: the object's linear speed |v| per step, one panel per λ, same episode as Figure 14."""
-    lams = sorted(states, key=float)
+def _lam_label(lam: str, runs) -> str:
+    r = runs[runs["action_l2"] == lam]
+    return f"λ = {lam} ({len(r)} seed{'s' if len(r) != 1 else ''}, {int(r['episodes'].min())} episodes each)"
+
+
+def trajectories(fig: Figure, steps: dict, runs, out: Path, formats=("png", "pdf")) -> list[Path]:
+    """Figure 14 over every evaluation episode used (reports.trajectories.per_step): the object's distance to its
+    target and its height above its start, per step, seed mean with the range over seeds, one line per λ."""
+    f, (a1, a2) = plt.subplots(1, 2, figsize=(11.0, 3.9))
+    lams = sorted(steps, key=float)
+    for lam in lams:
+        d = steps[lam]
+        xs = np.arange(d["distance"].shape[1])
+        _band(a1, xs, d["distance"], _lam_color(lam), _lam_label(lam, runs))
+        _band(a2, xs, d["height"], _lam_color(lam), _lam_label(lam, runs))
+    a1.axhline(0.05, color="red", ls="--", lw=1, label="success: within 5 cm")
+    a1.set_ylabel("object to target (m)")
+    a2.set_ylabel("object height above its start (m)")
+    for a in (a1, a2):
+        a.set_xlabel("step")
+        a.set_ylim(bottom=min(0.0, a.get_ylim()[0]))
+    a2.legend(loc="center left", bbox_to_anchor=(1.02, 0.5), fontsize=8.5, frameon=False,
+              title="seed mean, band: range over seeds", title_fontsize=8.5)
+    used = sorted(set(runs["used"]))
+    f.suptitle(f"Fig. {fig.num}: the object's motion per λ, {TASK_LABEL[fig.task]}, every evaluation episode "
+               f"({', '.join(used)}) of each run's last epoch", fontsize=10)
+    f.tight_layout()
+    return save(f, out / fig.name, formats)
+
+
+def speeds(fig: Figure, steps: dict, runs, out: Path, formats=("png", "pdf")) -> list[Path]:
+    """Figure 15 over every evaluation episode used: the object's speed |v| per step, seed mean with the range
+    over seeds, one panel per λ (the paper's layout) on one y scale."""
+    lams = sorted(steps, key=float)
     f, axes = plt.subplots(1, len(lams), figsize=(3.0 * len(lams) + 0.6, 3.2), sharey=True, squeeze=False)
     for ax, lam, tag in zip(axes[0], lams, "abcdefgh"):
-        s = states[lam]
-        i = _episode(s, episode)
-        v = np.linalg.norm(s["object_velp"][i], axis=-1)
-        ax.plot(np.arange(len(v)), v, color=paper.LAMBDA_COLOR.get(lam, "gray"), lw=1.5)
-        ok = "success" if s["success"][i] > 0 else "failed"
-        ax.set_title(f"({tag}) λ = {lam}, {ok}", fontsize=10)
+        v = steps[lam]["speed"]
+        _band(ax, np.arange(v.shape[1]), v, _lam_color(lam), _lam_label(lam, runs))
+        ax.set_title(f"({tag}) λ = {lam}", fontsize=10)
         ax.set_xlabel("step")
     axes[0][0].set_ylabel("object speed (m/s)")
-    top = max(float(np.linalg.norm(s["object_velp"][_episode(s, episode)], axis=-1).max()) for s in states.values())
+    top = max(float(steps[lam]["speed"].max()) for lam in lams)
     axes[0][0].set_ylim(0, max(0.05, 1.05 * top))  # at least 5 cm/s: a resting object reads as resting
-    any_s = states[lams[0]]
-    f.suptitle(f"Fig. {fig.num}: object linear speed, {TASK_LABEL[fig.task]}, evaluation episode "
-               f"{_episode(any_s, episode)} of epoch {any_s['epoch']}", fontsize=10)
+    f.suptitle(f"Fig. {fig.num}: the object's linear speed per λ, {TASK_LABEL[fig.task]}, seed mean of every "
+               f"evaluation episode used, band: range over seeds", fontsize=10)
     f.tight_layout()
-    return save(f, out / fig.name)
+    return save(f, out / fig.name, formats)
+
+
+def smoothness(fig: Figure, runs, jitter: dict, cfg: StatsConfig, out: Path, formats=("png", "pdf")) -> list[Path]:
+    """Per λ with 95 % intervals over seeds (reports.stats.interval): the object's mean |jerk|, its path length
+    over the straight line, and the action jitter. ``runs``: trajectories.per_run; ``jitter``: {λ: per-seed}."""
+    lams = sorted(set(runs["action_l2"]) | set(jitter), key=float)
+    panels = [("jerk", "object mean |jerk| (m/s³)"), ("path_ratio", "object path / straight line"),
+              ("jitter", "action jitter (mean squared Δa)")]
+    f, axes = plt.subplots(1, 3, figsize=(11.5, 3.4))
+    for ax, (k, title) in zip(axes, panels):
+        for i, lam in enumerate(lams):
+            x = jitter.get(lam) if k == "jitter" else runs.loc[runs["action_l2"] == lam, k].to_numpy(float)
+            x = np.asarray([] if x is None else x, float)
+            x = x[np.isfinite(x)]
+            if not len(x):
+                continue
+            p, lo, hi = interval(x, cfg)
+            err = None if not np.isfinite(lo) else [[p - lo], [hi - p]]
+            ax.errorbar([i], [p], yerr=err, fmt="o", color=_lam_color(lam), capsize=4, ms=6)
+            ax.scatter(np.full(len(x), i + 0.18), x, color=_lam_color(lam), s=10, alpha=0.5)
+        ax.set_xticks(range(len(lams)))
+        ax.set_xticklabels([f"λ = {lam}" for lam in lams])
+        ax.set_title(title, fontsize=10)
+        ax.set_ylim(bottom=0)
+    n = runs.groupby("action_l2").size()
+    agg = aggregate_name(int(n.min()) if len(n) else 1, cfg)
+    f.suptitle(f"Smoothness per λ, {TASK_LABEL[fig.task]}: {agg} over seeds with its 95 % "
+               f"{'trimmed ' if agg == 'IQM' else ''}t interval, seeds as dots", fontsize=10)
+    f.tight_layout()
+    return save(f, out / fig.name, formats)

@@ -1,26 +1,29 @@
-"""The report's front page, index.html and index.md: every figure and table, what each reproduces, and where
-the numbers come from."""
+"""The report's front page, index.html and index.md: every figure and table, what each reproduces, where the
+numbers come from, and what is not built with the command that builds it. Links go only to files the report
+wrote (tests/test_report_links.py walks the committed indexes)."""
 
 from __future__ import annotations
 
 import html
 import os
+import re
+import unicodedata
 from pathlib import Path
 
 from .build import Report
 
 CSS = """
 body{font-family:system-ui,sans-serif;max-width:1180px;margin:1.5em auto;padding:0 1em;color:#222;line-height:1.4}
-h1{font-size:1.5em}h2{font-size:1.2em;margin-top:2em;border-bottom:1px solid #ddd;padding-bottom:.2em}
+h1{font-size:1.5em}h2{font-size:1.2em;margin-top:2em;border-bottom:1px solid #ddd;padding-bottom:.2em}h3{font-size:1.05em}
 table.tbl{border-collapse:collapse;font-size:12.5px;margin:.5em 0;display:block;overflow-x:auto}
 table.tbl th,table.tbl td{border:1px solid #ccc;padding:3px 6px;text-align:right;white-space:nowrap}
 table.tbl th{background:#f3f3f3;white-space:normal;text-align:center}table.tbl td:first-child{text-align:left}
 table.prov td{padding:2px 10px 2px 0;vertical-align:top}table.prov td:first-child{color:#555;white-space:nowrap}
 figure{margin:1em 0}figure img{max-width:100%;border:1px solid #eee}figcaption{font-size:13px;color:#444}
-.missing{color:#a33}.note{font-size:12px;color:#555}b.yes{color:#070}b.no{color:#b00}b.not{color:#a60}
-div.row2{display:flex;gap:1%}div.row2 figure{width:49.5%;margin:.3em 0}
-small{color:#666}li{margin:.2em 0}.paper{color:#777}
-table.tbl td small{font-size:11px}
+.missing{color:#a33}.note{font-size:12px;color:#555}b.yes{color:#070}b.no{color:#b00}b.other{color:#a60}
+div.row2{display:flex;gap:1%}div.row2 figure{width:49.5%;margin:.3em 0}.top{border:1px solid #d9a;padding:.5em;background:#fdf3f3}
+small{color:#666}li{margin:.2em 0}.paper{color:#777}blockquote{color:#444;border-left:3px solid #ccc;margin:.6em 0;padding-left:.8em}
+table.tbl td small{font-size:11px}code{background:#f4f4f4;padding:0 .2em}
 """
 
 
@@ -28,59 +31,117 @@ def _rel(p: Path, out: Path) -> str:
     return os.path.relpath(p, out).replace(os.sep, "/")
 
 
+def _code(s: str) -> str:
+    """Escaped text with Markdown `code` spans as <code>."""
+    return re.sub(r"`([^`]+)`", r"<code>\1</code>", html.escape(str(s)))
+
+
+def anchor(title: str) -> str:
+    """The id GitHub gives a Markdown heading: lower case; letters, marks, digits, connector punctuation
+    (``_``), spaces and hyphens kept, everything else dropped; each space a hyphen."""
+    keep = "".join(ch for ch in title.lower()
+                   if ch in " -" or unicodedata.category(ch)[0] in "LMN" or unicodedata.category(ch) == "Pc")
+    return keep.replace(" ", "-")
+
+
+class Anchors:
+    """Unique heading ids in page order, as GitHub makes them (a repeated heading gets -1, -2, ...)."""
+
+    def __init__(self):
+        self.seen: dict[str, int] = {}
+
+    def __call__(self, title: str) -> str:
+        a = anchor(title)
+        n = self.seen.get(a, 0)
+        self.seen[a] = n + 1
+        return a if n == 0 else f"{a}-{n}"
+
+
+def _headings(markdown: str) -> list[str]:
+    return [line.lstrip("#").strip() for line in markdown.splitlines() if re.match(r"^#{1,6} ", line)]
+
+
 def write(report: Report) -> tuple[Path, Path]:
     out = report.out
-    md = ["# caher reproduction report", "",
-          "Reproduces the figures and tables of *Efficient hindsight reinforcement learning using demonstrations for "
-          "robotic tasks with sparse rewards* from the runs of one profile.", "", "## Provenance", ""]
-    md += [f"- {k}: {v}" for k, v in report.provenance.items()]
+    intro = ("Reproduces the figures and tables of *Efficient hindsight reinforcement learning using demonstrations for "
+             "robotic tasks with sparse rewards* from the runs of one profile.")
+    md = ["# caher reproduction report", ""]
     profile = html.escape(str(report.provenance.get("profile")))
     h = [f"<!doctype html><html><head><meta charset='utf-8'><title>caher report: {profile}</title>"
-         f"<style>{CSS}</style></head><body>",
-         "<h1>caher reproduction report</h1>",
-         "<p>Reproduces the figures and tables of <i>Efficient hindsight reinforcement learning using demonstrations for "
-         "robotic tasks with sparse rewards</i> from the runs of one profile.</p><h2>Provenance</h2><table class='prov'>"]
-    h += [f"<tr><td>{html.escape(k)}</td><td>{html.escape(str(v))}</td></tr>" for k, v in report.provenance.items()]
+         f"<style>{CSS}</style></head><body>", "<h1>caher reproduction report</h1>"]
+    for n in report.notes[:1] if report.notes and report.notes[0].startswith("These runs learn nothing") else []:
+        md += [f"**{n}**", ""]
+        h.append(f"<p class='top'><b>{_code(n)}</b></p>")
+    notes = [n for n in report.notes if not n.startswith("These runs learn nothing")]
+    md += [intro, "", "## Provenance", ""]
+    md += [f"- {k}: {v}" for k, v in report.provenance.items()]
+    h.append("<p>Reproduces the figures and tables of <i>Efficient hindsight reinforcement learning using "
+             "demonstrations for robotic tasks with sparse rewards</i> from the runs of one profile.</p>"
+             "<h2>Provenance</h2><table class='prov'>")
+    h += [f"<tr><td>{html.escape(k)}</td><td>{_code(v)}</td></tr>" for k, v in report.provenance.items()]
     h.append("</table>")
-    for n in report.notes:
+    for n in notes:
         md += ["", f"*{n}*"]
-        h.append(f"<p class='note'>{html.escape(n)}</p>")
+        h.append(f"<p class='note'>{_code(n)}</p>")
+
+    # Heading ids in the order the page has them (the headings above, then the contents, then each entry's).
+    ids = Anchors()
+    for t in ("caher reproduction report", "Provenance", "Contents"):
+        ids(t)
+    absent = [e for e in report.entries if e.missing]
+    if absent:
+        ids("Not built")
+    entry_ids = []
+    for e in report.entries:
+        entry_ids.append(ids(e.title))
+        if not e.missing and e.markdown:
+            for sub in _headings(_body(e.markdown)):
+                ids(sub)
+
     md += ["", "## Contents", ""]
     h.append("<h2>Contents</h2><ul>")
     for i, e in enumerate(report.entries):
-        state = f" — not built: {e.missing}" if e.missing else ""
-        md.append(f"- [{e.title}](#{_anchor(e.title)}): {e.reproduces}{state}")
+        state = " — not built" if e.missing else ""
+        md.append(f"- [{e.title}](#{entry_ids[i]}): {e.reproduces}{state}")
         h.append(f"<li><a href='#e{i}'>{html.escape(e.title)}</a>: {html.escape(e.reproduces)}"
                  + (" <span class='missing'>— not built</span>" if e.missing else "") + "</li>")
     h.append("</ul>")
+    if absent:
+        md += ["", "## Not built", "", "Each with the command that builds it:", ""]
+        md += [f"- {e.title}: {e.missing}" for e in absent]
+        h.append("<h2>Not built</h2><p>Each with the command that builds it:</p><ul>"
+                 + "".join(f"<li>{html.escape(e.title)}: {_code(e.missing)}</li>" for e in absent) + "</ul>")
     for i, e in enumerate(report.entries):
         h.append(f"<h2 id='e{i}'>{html.escape(e.title)}</h2><p>Reproduces: {html.escape(e.reproduces)}</p>")
         md += ["", f"## {e.title}", "", f"Reproduces: {e.reproduces}", ""]
         if e.missing:
-            h.append(f"<p class='missing'>Not built: {html.escape(e.missing)}</p>")
+            h.append(f"<p class='missing'>Not built: {_code(e.missing)}</p>")
             md.append(f"Not built: {e.missing}")
             continue
         if e.note:
-            h.append(f"<p class='missing'>{html.escape(e.note)}</p>")
+            h.append(f"<p class='missing'>{_code(e.note)}</p>")
             md += [f"*{e.note}*", ""]
-        links = " · ".join(f"<a href='{_rel(p, out)}'>{p.suffix[1:]}: {p.name}</a>" for p in e.files)
-        if e.kind == "table":
+        files = [p for p in e.files if p.exists()]
+        links = " · ".join(f"<a href='{_rel(p, out)}'>{p.suffix[1:]}: {p.name}</a>" for p in files)
+        if e.kind in ("table", "claims"):
             h.append(e.html or "")
-            md.append(e.markdown.split("\n", 3)[-1].strip())  # without its own heading and "Reproduces" line
+            if e.markdown:
+                md.append(_body(e.markdown))
         else:
-            pngs = [p for p in e.files if p.suffix == ".png"]
+            pngs = [p for p in files if p.suffix == ".png"]
             cells = [f"<figure><img src='{_rel(p, out)}' alt='{html.escape(p.stem)}'><figcaption>{html.escape(p.name)}"
                      f"{' (against env steps)' if p.stem.endswith('_steps') else ''}</figcaption></figure>" for p in pngs]
             h.append(f"<div class='row{len(pngs)}'>{''.join(cells)}</div>")
             md += [f"![{p.stem}]({_rel(p, out)})" for p in pngs]
         h.append(f"<p class='note'>Files: {links}</p>")
         md.append("")
-        md.append("Files: " + ", ".join(f"[{p.name}]({_rel(p, out)})" for p in e.files))
+        md.append("Files: " + ", ".join(f"[{p.name}]({_rel(p, out)})" for p in files))
     h.append("</body></html>")
     (out / "index.md").write_text("\n".join(md) + "\n")
     (out / "index.html").write_text("\n".join(h) + "\n")
     return out / "index.html", out / "index.md"
 
 
-def _anchor(title: str) -> str:
-    return "".join(ch if ch.isalnum() or ch == "-" else "" for ch in title.lower().replace(" ", "-"))
+def _body(markdown: str) -> str:
+    """A table's or the claims' Markdown without its own heading and "Reproduces" line."""
+    return markdown.split("\n", 3)[-1].strip()

@@ -49,12 +49,16 @@ GRID_COLORS = ("tab:blue", "tab:orange", "tab:red", "tab:purple", "tab:brown")
 RATIOS = ("7:1", "3:1", "1:1", "1:3", "1:7")  # the ratio grid of Figures 10-13, demos first
 COUNTS = (20, 200, 2000, 20000)  # Figures 6-9
 LAMBDAS = ("0", "1", "5", "10")  # Figures 14-15
+# The action loss the runs trained with (caher.agent.actor_loss, the HER code's action_l2 form), for the captions
+# of Figures 14-15: eq. 17 writes lambda * pi(s)^2, which per sample could be read as lambda * ||pi(s)||^2.
+ACTION_LOSS_FORM = ("Action loss as it ran: λ · mean(π(s)²) over the batch and the 4 action dimensions, i.e. λ/4 · ‖π(s)‖² "
+                    "per sample (the HER code's action_l2), not eq. 17's λ · ‖π(s)‖² per sample.")
 
 
 @dataclass(frozen=True)
 class Figure:
     num: int
-    kind: str  # methods | count | ratio | trajectory | speed
+    kind: str  # methods | count | ratio | trajectory | speed | smoothness (beyond the paper)
     experiment: str  # the caher.experiment grid whose runs it draws
     task: str
     quality: str
@@ -62,8 +66,8 @@ class Figure:
 
     @property
     def name(self) -> str:
-        suffix = {"methods": "", "count": "_count", "ratio": "_ratio", "trajectory": "", "speed": ""}[self.kind]
-        if self.kind in ("trajectory", "speed"):
+        suffix = {"methods": "", "count": "_count", "ratio": "_ratio"}.get(self.kind, "")
+        if self.kind in ("trajectory", "speed", "smoothness"):
             return f"fig{self.num:02d}_{self.task}_{self.kind}"
         return f"fig{self.num:02d}_{self.task}_{self.quality}{suffix}"
 
@@ -95,6 +99,8 @@ FIGURES = (
            "sampling ratios between demonstrations of low success rate and experiences."),
     Figure(14, "trajectory", "lambda", "pick_and_place", "high", "Motion trajectories of the object."),
     Figure(15, "speed", "lambda", "pick_and_place", "high", "Linear velocity curves of the object."),
+    Figure(14, "smoothness", "lambda", "pick_and_place", "high",
+           "Beyond the paper: the object's smoothness and the action jitter per λ (Figures 14-15 as numbers)."),
 )
 
 # The make target that fills each grid (named in error messages and in the index for missing figures).

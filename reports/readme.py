@@ -22,31 +22,45 @@ def _num(x, fmt="{:.2f}") -> str:
     return "–" if x is None or (isinstance(x, float) and pd.isna(x)) else fmt.format(x)
 
 
-def _iqm(row, task) -> str:
-    v, lo, hi = row.get(f"{task}.final_iqm"), row.get(f"{task}.final_iqm_lo"), row.get(f"{task}.final_iqm_hi")
-    return _num(v) + (f" [{_num(lo)}, {_num(hi)}]" if not pd.isna(lo) else "")
+def _steps(x) -> str:
+    if x is None or pd.isna(x):
+        return "–"
+    return f"{x / 1e3:.0f} k" if x >= 1e3 else f"{x:.0f}"
+
+
+def _time(r, t) -> str:
+    if r.get(f"{t}.chance") == "at chance":
+        return "— (at chance)"
+    if pd.isna(r.get(f"{t}.steps_to")):
+        reached, n = r.get(f"{t}.reached"), r.get(f"{t}.seeds")
+        return "–" if pd.isna(n) else f"not reached by {int(n - reached)} of {int(n)}"
+    return f"{_steps(r[f'{t}.steps_to'])} ({_num(r[f'{t}.minutes_to'], '{:.1f}')} min, {r[f'{t}.run_setup']})"
 
 
 def compact_table(table_csv: Path) -> str:
-    """Table 1 (or 2) in a width the front page can hold: per task, best EMA / best raw (paper), minutes
-    to the best (paper) and the final success's IQM with its 95 % interval over seeds."""
+    """Table 1 (or 2) in a width the front page can hold: per task, best EMA (paper), best raw and final success
+    (aggregate over seeds, range), env steps to the threshold (minutes per seed and how the runs ran)."""
     df = pd.read_csv(table_csv)
-    head = "| method | " + " | ".join(f"{n}: best EMA / raw (paper) | {n}: minutes (paper) | {n}: final IQM [95 % CI]"
+    head = "| method | " + " | ".join(f"{n}: best EMA (paper) | {n}: best raw | {n}: final | {n}: env steps to threshold"
                                      for _, n in TASKS) + " |"
-    lines = [head, "|---" * (1 + 3 * len(TASKS)) + "|"]
+    lines = [head, "|---" * (1 + 4 * len(TASKS)) + "|"]
     for _, r in df.iterrows():
         cells = [r["label"]]
         for t, _ in TASKS:
-            cells += [f"{_num(r[f'{t}.best_ema'])} / {_num(r[f'{t}.best_raw'])} ({_num(r[f'{t}.paper_best'])})",
-                      f"{_num(r[f'{t}.time_min'], '{:.1f}')} ({_num(r[f'{t}.paper_time_min'], '{:.0f}')})",
-                      _iqm(r, t)]
+            rng = lambda k: (f"{_num(r.get(f'{t}.{k}'))} ({_num(r.get(f'{t}.{k}_min'))}–{_num(r.get(f'{t}.{k}_max'))})"  # noqa: E731
+                             if not pd.isna(r.get(f"{t}.{k}_min", float("nan"))) else _num(r.get(f"{t}.{k}")))
+            floor = r["method"] == "floor"
+            cells += ["–" if floor else f"{_num(r.get(f'{t}.best_ema'))} ({_num(r.get(f'{t}.paper_best'))})",
+                      rng("best_raw"), rng("final"), "–" if floor else _time(r, t)]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
-def claims(table_md: Path) -> str:
-    """The claim lines under the report's table (``- Push: ... **yes**``), as they are."""
-    return "\n".join(line for line in table_md.read_text().splitlines() if line.startswith("- "))
+def claims(claims_csv: Path) -> str:
+    """The report's claims, one line each: where, what is tested, the verdict and, for a one-comparison claim,
+    its interval and budget."""
+    df = pd.read_csv(claims_csv, keep_default_na=False)
+    return "\n".join(f"- {r['where']}: {r['statement']}: **{r['answer']}** ({r['short']})" for _, r in df.iterrows())
 
 
 def section(results: Path) -> str:
@@ -55,15 +69,25 @@ def section(results: Path) -> str:
              f"`{results}/runs.csv` rebuilds every table and figure with `caher-report build --from`)."]
     prov = results / "index.md"
     if prov.is_file():
-        keep = ("- seeds", "- epochs", "- finished runs", "- runs' git commits", "- total compute", "- date", "- machine")
+        keep = ("- seeds", "- epochs", "- finished runs", "- runs' git commits", "- runs' CPU", "- chance floor",
+                "- total compute", "- date")
         parts.append("\n".join(line for line in prov.read_text().splitlines() if line.startswith(keep)))
     for name, title in (("table1", "Table 1 (high-quality demos)"), ("table2", "Table 2 (low-quality demos)")):
         table = results / f"{name}.csv"
-        if table.is_file() and pd.read_csv(table).set_index("method").filter(like="best_ema").loc["td3_caher"].notna().any():
-            parts.append(f"**{title}**: best success of the seed-mean curve, smoothed by eq. 20 and raw; minutes of "
-                         f"wall time per seed to reach the smoothed best (a seed of a K-seed process: its time / K); final success (last epochs) as an interquartile mean "
-                         f"over seeds. The paper's values in parentheses.\n\n" + compact_table(results / f"{name}.csv"))
-            parts.append("Do the paper's claims hold here (from the 95 % intervals over seeds)?\n\n" + claims(results / f"{name}.md"))
+        if not table.is_file():
+            continue
+        t = pd.read_csv(table).set_index("method")
+        if "td3_caher" not in t.index or not t.filter(like="best_raw").loc["td3_caher"].notna().any():
+            continue
+        parts.append(f"**{title}**: per seed its best and final (last epochs) raw success, aggregated over seeds (mean "
+                     f"below 5 seeds, IQM from 5; range over seeds in parentheses); best EMA: the paper's \"best "
+                     f"performance\" (bias-corrected eq. 20), the paper's value in parentheses; env steps to the success "
+                     f"threshold, with minutes per seed and how the runs ran (alone, or one of K stacked). The last row "
+                     f"is the chance floor: a policy that does nothing, on the same evaluation episodes.\n\n"
+                     + compact_table(table))
+    if (results / "claims.csv").is_file():
+        parts.append("The paper's claims (the report's section \"The paper's claims\" has each with the paper's sentence "
+                     "and its rule; a yes or no needs 5 seeds a side):\n\n" + claims(results / "claims.csv"))
     figs = sorted(results.glob("fig02_*.png")) + sorted(results.glob("fig03_*.png"))
     figs = [f for f in figs if not f.stem.endswith("_steps")]
     if figs:

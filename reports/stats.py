@@ -1,7 +1,21 @@
-"""Statistics over seeds: smoothed curves (eq. 20), best performance and learning time as the paper defines
-them, and, beyond the paper, interquartile means, probability of improvement and percentile-bootstrap
-intervals (resampling seeds; each method's seeds separately, i.e. stratified) in the manner of rliable
-(Agarwal et al. 2021), computed with scipy.stats.bootstrap."""
+"""Statistics over seeds, as pure functions of numpy arrays (numpy, pandas and SciPy only: no torch, no MLflow).
+
+Per-seed quantities first, then aggregates across seeds:
+
+- per seed (one run): best raw success, final success (mean of the last ``final_window`` epochs), area under
+  the raw curve (mean success over the epochs), env steps and epochs to a success threshold;
+- across seeds: the mean below ``iqm_from`` seeds, the interquartile mean (rliable's IQM, 25 % trimmed) from
+  that many up; tables show it with the range over seeds;
+- a difference of two groups: Welch's t interval of the difference of means (``scipy.stats.ttest_ind`` with
+  ``equal_var=False``), Yuen's trimmed t (the same with ``trim=0.25``) for the difference of IQMs. Their
+  coverage at 3 and 5 seeds a side is simulated in tests/test_stats.py; a percentile bootstrap over 3 seeds
+  covers about 81 % for a nominal 95 %, which is why it is not used.
+
+The paper's smoothed curve (eq. 20) is kept for the paper-comparable "best performance" column: eq. 20
+gives no start value, so the default is the bias-corrected form, ``s_t = beta s_{t-1} + (1 - beta) x_t``
+from ``s_0 = 0`` divided by ``1 - beta^t`` (as Adam's moments), in which no epoch carries more weight than
+the data give it; the form anchored at the first value (``S'_1 = S_1``, what the trainer logs as
+``eval/success_rate_ema``) is an option."""
 
 from __future__ import annotations
 
@@ -12,7 +26,7 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
-from caher.trainer import ema  # eq. 20, the one implementation the trainer logs with
+EMA_FORMS = ("bias-corrected", "anchored")
 
 
 @dataclass(frozen=True)
@@ -20,52 +34,82 @@ class StatsConfig:
     """What every statistic in the report uses; the CLI exposes the fields."""
 
     beta: float = 0.9  # EMA weight of eq. 20 (the paper's value)
-    bias_corrected: bool = False  # also show the bias-corrected EMA (Adam-style; an option beyond the paper)
-    tol: float = 0.01  # learning time: first epoch whose smoothed curve is within tol of the best
+    ema: str = "bias-corrected"  # or "anchored" (started at the first value, as caher.trainer.ema)
+    threshold: float = 0.5  # success level of "env steps to threshold" (speed)
     final_window: int = 3  # final success: mean raw success over the last this many common epochs
     ci: float = 0.95  # confidence level of every interval
-    reps: int = 2000  # bootstrap resamples
-    seed: int = 0  # bootstrap generator seed (the same numbers from the store and from a CSV)
-    margin: float = 0.02  # "A >= B" holds when A - B > -margin
-    gap: float = 0.2  # "A >> B" holds when A - B > gap
-    same: float = 0.05  # "no real difference": every pairwise difference within +-same
+    iqm_from: int = 5  # aggregate across seeds: the mean below this many seeds, the IQM from it up
+    verdict_seeds: int = 5  # a yes / no verdict needs at least this many seeds a side
+
+    def __post_init__(self):
+        if self.ema not in EMA_FORMS:
+            raise ValueError(f"ema={self.ema!r}: use one of {', '.join(EMA_FORMS)}")
+
+
+# ---- eq. 20 ------------------------------------------------------------------------------------------------
+
+def ema(values, beta: float = 0.9) -> np.ndarray:
+    """Eq. 20, ``S'_t = beta S'_{t-1} + (1 - beta) S_t``, started at the first value (``S'_1 = S_1``): the form
+    the trainer logs (caher.trainer.ema; tests/test_stats.py checks that the two agree)."""
+    out, s = [], None
+    for v in values:
+        s = float(v) if s is None else beta * s + (1 - beta) * float(v)
+        out.append(s)
+    return np.asarray(out, dtype=float)
 
 
 def ema_bias_corrected(values, beta: float = 0.9) -> np.ndarray:
-    """Eq. 20 started at 0 and divided by ``1 - beta**t`` (as Adam's moments): an option beside
-    caher.trainer.ema, which starts at the first value."""
+    """Eq. 20 started at 0 and divided by ``1 - beta**t``: each epoch weighted as the recursion weights it,
+    with no start value standing in for the epochs before the first."""
     s, out = 0.0, []
     for t, v in enumerate(values, start=1):
         s = beta * s + (1 - beta) * float(v)
         out.append(s / (1 - beta ** t))
-    return np.asarray(out)
+    return np.asarray(out, dtype=float)
 
+
+def smooth(values, cfg: StatsConfig) -> np.ndarray:
+    return (ema_bias_corrected if cfg.ema == "bias-corrected" else ema)(values, cfg.beta)
+
+
+# ---- one group's curves ------------------------------------------------------------------------------------
 
 @dataclass
 class Curves:
-    """One group's curves on their common epochs: every matrix is (seeds x epochs)."""
+    """One group's seeds on their common epochs: every matrix is (seeds x epochs)."""
 
     seeds: np.ndarray  # (seeds,)
     epochs: np.ndarray  # (epochs,) 1-based
-    raw: np.ndarray  # eval/success_rate
-    smooth: np.ndarray  # eq. 20 per seed
-    smooth_bc: np.ndarray  # bias-corrected variant
+    raw: np.ndarray  # the value per epoch (eval/success_rate, or another metric)
+    smooth: np.ndarray  # eq. 20 per seed, in the configured form
     env_steps: np.ndarray
-    wall_time_s: np.ndarray
+    wall_time_s: np.ndarray  # per seed (a K-seed process's wall time / K)
+    per_process: np.ndarray  # (seeds,) seeds that shared the run's process (1 = alone)
+    eval_episodes: float = float("nan")  # evaluation episodes per epoch (the runs' param)
     dropped: int = 0  # epochs of longer seeds cut to the common length
 
     @property
     def n(self) -> int:
         return len(self.seeds)
 
+    def cut(self, e: int) -> "Curves":
+        """The first ``e`` epochs."""
+        return Curves(self.seeds, self.epochs[:e], self.raw[:, :e], self.smooth[:, :e], self.env_steps[:, :e],
+                      self.wall_time_s[:, :e], self.per_process, self.eval_episodes, self.dropped)
+
+
+def seeds_per_process(df: pd.DataFrame) -> pd.Series:
+    """How many seeds each row's process trained (runs logged before the column existed: one)."""
+    k = df["seeds_per_process"] if "seeds_per_process" in df else pd.Series(1.0, index=df.index)
+    return k.where(k >= 1, 1.0).fillna(1.0)
+
 
 def seed_wall_time_s(df: pd.DataFrame) -> pd.Series:
     """Each row's wall time per seed: ``wall_time_s`` over the run's ``seeds_per_process``. A seed of a K-seed
-    job (caher.stacked) logs the job's clock, the time of K seeds' work on the job's cores; its share, the
-    job's time / K, is what a run alone on those cores would compare with. Runs logged before the column
-    existed count as one seed per process."""
-    k = df["seeds_per_process"] if "seeds_per_process" in df else pd.Series(1.0, index=df.index)
-    return df["wall_time_s"] / k.where(k >= 1, 1.0).fillna(1.0)
+    job (caher.stacked) logs the job's clock, the time of K seeds' work on the job's cores; its share is the
+    job's time / K. That share is not the time of a run alone (docs/stacked.md), so every minute the report
+    shows says how its run ran."""
+    return df["wall_time_s"] / seeds_per_process(df)
 
 
 def curves(df: pd.DataFrame, cfg: StatsConfig, value: str = "success") -> Curves | None:
@@ -74,143 +118,199 @@ def curves(df: pd.DataFrame, cfg: StatsConfig, value: str = "success") -> Curves
     df = df[np.isfinite(df[value])]
     if df.empty:
         return None
-    df = df.assign(wall_time_s=seed_wall_time_s(df))
+    df = df.assign(wall_time_s=seed_wall_time_s(df), seeds_per_process=seeds_per_process(df))
     piv = {c: df.pivot_table(index="seed", columns="epoch", values=c, aggfunc="mean")
            for c in (value, "env_steps", "wall_time_s")}
     length = piv[value].notna().cumprod(axis=1).sum(axis=1)  # contiguous epochs 1..k per seed
-    e = int(length.min())
+    e = int(length.min()) if len(length) else 0
     if e == 0:
         return None
     epochs = np.arange(1, e + 1)
     m = {c: p.reindex(columns=epochs).to_numpy(float) for c, p in piv.items()}
-    raw = m[value]
-    return Curves(seeds=piv[value].index.to_numpy(), epochs=epochs, raw=raw,
-                  smooth=np.stack([ema(r, cfg.beta) for r in raw]),
-                  smooth_bc=np.stack([ema_bias_corrected(r, cfg.beta) for r in raw]),
-                  env_steps=m["env_steps"], wall_time_s=m["wall_time_s"], dropped=int((length - e).sum()))
-
-
-# ---- bootstrap over seeds -------------------------------------------------------------------------------
-
-def bootstrap_ci(statistic, samples: list[np.ndarray], cfg: StatsConfig) -> tuple[float, float]:
-    """Percentile interval of ``statistic(*samples)`` resampling the rows (seeds) of each sample on its own
-    (stratified). ``statistic`` takes arrays with a leading resample axis, (B, seeds, ...). NaN when a
-    sample has fewer than two seeds."""
-    if any(len(s) < 2 for s in samples):
-        return float("nan"), float("nan")
-
-    def stat(*idx, axis=-1):
-        batched = [np.atleast_2d(i).astype(int) for i in idx]
-        out = statistic(*[s[i] for s, i in zip(samples, batched)])
-        return out if np.ndim(idx[0]) > 1 else out[0]
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        res = stats.bootstrap(tuple(np.arange(len(s), dtype=float) for s in samples), stat, vectorized=True, paired=False,
-                              method="percentile", confidence_level=cfg.ci, n_resamples=cfg.reps,
-                              rng=np.random.default_rng(cfg.seed))
-    return float(res.confidence_interval.low), float(res.confidence_interval.high)
-
-
-def mean_band(x: np.ndarray, cfg: StatsConfig) -> tuple[np.ndarray, np.ndarray]:
-    """Per-epoch 95 % bootstrap interval of the seed mean of ``x`` (seeds x epochs); NaN with one seed."""
-    if len(x) < 2:
-        nan = np.full(x.shape[1], np.nan)
-        return nan, nan
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        res = stats.bootstrap((x,), np.mean, axis=0, vectorized=True, method="percentile", confidence_level=cfg.ci,
-                              n_resamples=cfg.reps, rng=np.random.default_rng(cfg.seed))
-    lo, hi = np.asarray(res.confidence_interval.low), np.asarray(res.confidence_interval.high)
-    flat = np.ptp(x, axis=0) == 0  # all seeds equal: the interval is the point
-    return np.where(flat, x[0], lo), np.where(flat, x[0], hi)
-
-
-def best_of(smooth: np.ndarray) -> np.ndarray:
-    """Best performance of (B, seeds, epochs) smoothed curves: max over epochs of the seed mean."""
-    return smooth.mean(axis=-2).max(axis=-1)
-
-
-def auc_of(smooth: np.ndarray) -> np.ndarray:
-    """Mean over epochs of the seed-mean smoothed curve (area under it, per epoch): speed and level."""
-    return smooth.mean(axis=(-2, -1))
-
-
-def iqm(x: np.ndarray) -> np.ndarray:
-    """Interquartile mean over the last axis (rliable's IQM: 25 % trimmed mean)."""
-    return stats.trim_mean(x, 0.25, axis=-1)
-
-
-def prob_improvement(x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """P(X > Y) + P(X = Y) / 2 over all seed pairs (rliable's probability of improvement, one task)."""
-    gt = (x[..., :, None] > y[..., None, :]).mean(axis=(-2, -1))
-    eq = (x[..., :, None] == y[..., None, :]).mean(axis=(-2, -1))
-    return gt + 0.5 * eq
-
-
-def final_scores(c: Curves, cfg: StatsConfig) -> np.ndarray:
-    """(seeds,) mean raw success over the last ``final_window`` common epochs."""
-    return c.raw[:, -min(cfg.final_window, c.raw.shape[1]):].mean(axis=1)
-
-
-def summary(c: Curves, cfg: StatsConfig) -> dict:
-    """The paper's two numbers and ours for one group of seeds."""
-    mean = c.smooth.mean(axis=0)
-    best = float(mean.max())
-    at = int(np.argmax(mean >= best - cfg.tol))  # first epoch within tol of the best
-    fin = final_scores(c, cfg)
-    lo, hi = bootstrap_ci(lambda s: best_of(s), [c.smooth], cfg)
-    flo, fhi = bootstrap_ci(lambda f: iqm(f), [fin], cfg)
-    out = {
-        "seeds": c.n, "epochs": int(c.epochs[-1]),
-        "best_ema": best, "best_ema_lo": lo, "best_ema_hi": hi,
-        "best_raw": float(c.raw.mean(axis=0).max()),
-        "best_epoch": int(c.epochs[at]),
-        "time_min": float(np.nanmean(c.wall_time_s[:, at]) / 60.0),
-        "time_steps": float(np.nanmean(c.env_steps[:, at])),
-        "final_iqm": float(iqm(fin)), "final_iqm_lo": flo, "final_iqm_hi": fhi,
-        "auc": float(auc_of(c.smooth)),
-    }
-    if cfg.bias_corrected:
-        out["best_ema_bc"] = float(c.smooth_bc.mean(axis=0).max())
-    return out
-
-
-def improvement(ours: Curves, other: Curves, cfg: StatsConfig) -> tuple[float, float, float]:
-    """P(ours > other) on final success, with its stratified-bootstrap interval."""
-    a, b = final_scores(ours, cfg), final_scores(other, cfg)
-    lo, hi = bootstrap_ci(prob_improvement, [a, b], cfg)
-    return float(prob_improvement(a, b)), lo, hi
-
-
-# ---- the paper's qualitative claims ---------------------------------------------------------------------
-
-YES, NO, UNSURE = "yes", "no", "not enough seeds to tell"
-
-
-def verdict(lo: float, hi: float, threshold: float) -> str:
-    """Whether a difference exceeds ``threshold``, read from its interval: yes when all of it lies above,
-    no when all of it lies below, else (or with no interval) it cannot be told."""
-    if not (np.isfinite(lo) and np.isfinite(hi)):
-        return UNSURE
-    if lo > threshold:
-        return YES
-    if hi < threshold:
-        return NO
-    return UNSURE
-
-
-def difference_ci(a: Curves, b: Curves, cfg: StatsConfig, of=best_of, use: str = "smooth") -> tuple[float, float, float]:
-    """(point, lo, hi) of ``of(a) - of(b)`` on the groups' ``use`` curves (smooth or raw), with the two
-    groups' seeds resampled separately."""
-    x, y = getattr(a, use), getattr(b, use)
-    point = float(of(x[None])[0] - of(y[None])[0])
-    lo, hi = bootstrap_ci(lambda u, v: of(u) - of(v), [x, y], cfg)
-    return point, lo, hi
+    seeds = piv[value].index.to_numpy()
+    k = df.groupby("seed")["seeds_per_process"].max().reindex(seeds).to_numpy(float)
+    n_eval = df["eval_episodes"].dropna() if "eval_episodes" in df else pd.Series(dtype=float)
+    return Curves(seeds=seeds, epochs=epochs, raw=m[value], smooth=np.stack([smooth(r, cfg) for r in m[value]]),
+                  env_steps=m["env_steps"], wall_time_s=m["wall_time_s"], per_process=k,
+                  eval_episodes=float(n_eval.mode().iloc[0]) if len(n_eval) else float("nan"),
+                  dropped=int((length - e).sum()))
 
 
 def common(*cs: Curves) -> list[Curves]:
-    """The groups cut to their shortest common epoch range, so that their maxima compare like with like."""
+    """The groups cut to their shortest common epoch range, so that they compare like with like."""
     e = min(len(c.epochs) for c in cs)
-    return [Curves(c.seeds, c.epochs[:e], c.raw[:, :e], c.smooth[:, :e], c.smooth_bc[:, :e], c.env_steps[:, :e],
-                   c.wall_time_s[:, :e], c.dropped) for c in cs]
+    return [c.cut(e) for c in cs]
+
+
+# ---- per-seed quantities -----------------------------------------------------------------------------------
+
+def best_raw(raw: np.ndarray) -> np.ndarray:
+    """(seeds,) each seed's best raw value over its epochs."""
+    return raw.max(axis=-1)
+
+
+def final(raw: np.ndarray, window: int) -> np.ndarray:
+    """(seeds,) each seed's mean over its last ``window`` epochs."""
+    return raw[..., -min(window, raw.shape[-1]):].mean(axis=-1)
+
+
+def auc(raw: np.ndarray) -> np.ndarray:
+    """(seeds,) area under each seed's raw curve per epoch (its mean over the epochs): level and speed at once."""
+    return raw.mean(axis=-1)
+
+
+def first_reach(raw: np.ndarray, threshold: float) -> np.ndarray:
+    """(seeds,) index of each seed's first epoch at or above ``threshold``; -1 where it never gets there."""
+    hit = raw >= threshold
+    return np.where(hit.any(axis=-1), hit.argmax(axis=-1), -1)
+
+
+def at_index(x: np.ndarray, idx: np.ndarray) -> np.ndarray:
+    """(seeds,) ``x[s, idx[s]]``, NaN where ``idx`` is -1."""
+    rows = np.arange(len(idx))
+    return np.where(idx >= 0, x[rows, np.maximum(idx, 0)], np.nan)
+
+
+def per_seed(c: Curves, cfg: StatsConfig) -> pd.DataFrame:
+    """One row per seed: best raw, final, AUC, and env steps, epochs and minutes (per seed) to ``threshold``
+    (NaN where the seed never reaches it)."""
+    hit = first_reach(c.raw, cfg.threshold)
+    return pd.DataFrame({
+        "seed": c.seeds,
+        "best_raw": best_raw(c.raw),
+        "final": final(c.raw, cfg.final_window),
+        "auc": auc(c.raw),
+        "steps_to": at_index(c.env_steps, hit),
+        "epochs_to": np.where(hit >= 0, hit + 1, np.nan),
+        "minutes_to": at_index(c.wall_time_s, hit) / 60.0,
+        "per_process": c.per_process,
+    })
+
+
+def best_smoothed(c: Curves) -> float:
+    """The paper's best performance: the maximum over epochs of the seed-mean smoothed curve."""
+    return float(c.smooth.mean(axis=0).max())
+
+
+# ---- across seeds ------------------------------------------------------------------------------------------
+
+def aggregate_name(n: int, cfg: StatsConfig) -> str:
+    return "IQM" if n >= cfg.iqm_from else "mean"
+
+
+def _trim(n: int, cfg: StatsConfig) -> float:
+    return 0.25 if n >= cfg.iqm_from else 0.0
+
+
+def aggregate(x, cfg: StatsConfig) -> float:
+    """The mean over seeds below ``iqm_from`` seeds (a 25 % trimmed mean cuts nothing from 3 values), the
+    interquartile mean (25 % trimmed, rliable's IQM) from ``iqm_from`` up."""
+    x = np.asarray(x, float)
+    if len(x) == 0:
+        return float("nan")
+    return float(stats.trim_mean(x, _trim(len(x), cfg)))
+
+
+def seed_range(x) -> tuple[float, float]:
+    x = np.asarray(x, float)
+    return (float(np.min(x)), float(np.max(x))) if len(x) else (float("nan"), float("nan"))
+
+
+def interval(x, cfg: StatsConfig) -> tuple[float, float, float]:
+    """(aggregate, lo, hi) for one group: Student's t interval of the mean below ``iqm_from`` seeds, the
+    Tukey-McLaughlin trimmed t interval of the IQM (``scipy.stats.mstats.trimmed_mean_ci``) from it up. For
+    continuous per-seed quantities (the object's jerk, path ratios); success rates near 0 or 1 are compared
+    with ``difference`` instead, whose coverage holds there. NaN interval with one seed; a point with no spread."""
+    x = np.asarray(x, float)
+    p = aggregate(x, cfg)
+    if len(x) < 2:
+        return p, float("nan"), float("nan")
+    if np.ptp(x) == 0:
+        return p, p, p
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        if len(x) >= cfg.iqm_from:
+            lo, hi = stats.mstats.trimmed_mean_ci(x, limits=(0.25, 0.25), alpha=1 - cfg.ci)
+        else:
+            ci = stats.ttest_1samp(x, 0.0).confidence_interval(cfg.ci)
+            lo, hi = ci.low, ci.high
+    return p, float(lo), float(hi)
+
+
+def difference(x, y, cfg: StatsConfig):
+    """(point, lo, hi) of aggregate(x) - aggregate(y), the two groups' seeds independent (the last axis; leading
+    axes are separate comparisons): Welch's t interval of the difference of means below ``iqm_from`` seeds a
+    side, Yuen's (Welch's on 25 %-trimmed means, scipy's ``trim=0.25``) from it up. NaN interval when a side
+    has one seed; the point itself when neither side varies (two bit-identical groups, e.g. two policies that
+    never move the object)."""
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    both = min(x.shape[-1], y.shape[-1])
+    trim = _trim(both, cfg)
+    if both == 0:
+        nan = float("nan")
+        return nan, nan, nan
+    point = stats.trim_mean(x, trim, axis=-1) - stats.trim_mean(y, trim, axis=-1)
+    if both < 2:
+        nan = np.full(np.shape(point), np.nan)
+        return _out(point), _out(nan), _out(nan)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ci = stats.ttest_ind(x, y, axis=-1, equal_var=False, trim=trim).confidence_interval(cfg.ci)
+    lo, hi = np.asarray(ci.low, float), np.asarray(ci.high, float)
+    # no spread on either side (or none left after trimming): the interval is the point
+    flat = (np.ptp(x, axis=-1) == 0) & (np.ptp(y, axis=-1) == 0) | ~(np.isfinite(lo) & np.isfinite(hi))
+    return _out(point), _out(np.where(flat, point, lo)), _out(np.where(flat, point, hi))
+
+
+def _out(a):
+    return float(a) if np.ndim(a) == 0 else a
+
+
+def difference_method(n_a: int, n_b: int, cfg: StatsConfig) -> str:
+    return "Yuen's trimmed t" if min(n_a, n_b) >= cfg.iqm_from else "Welch's t"
+
+
+def seed_band(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per-epoch range (min, max) over the seeds of a (seeds x epochs) matrix: the figures' bands. NaN with one
+    seed. A range, not an interval: with 3 seeds no per-epoch interval of a success rate keeps its coverage."""
+    if len(x) < 2:
+        nan = np.full(x.shape[1], np.nan)
+        return nan, nan
+    return np.nanmin(x, axis=0), np.nanmax(x, axis=0)
+
+
+# ---- verdicts ----------------------------------------------------------------------------------------------
+
+YES, NO, UNSURE = "yes", "no", "cannot tell"
+AT_CHANCE = "at chance in this budget"
+
+
+def too_few(n: int) -> str:
+    return f"too few seeds (n = {n})"
+
+
+def no_runs(command: str) -> str:
+    return f"no runs: `{command}`"
+
+
+def not_reached(threshold: float) -> str:
+    return f"success {threshold:g} not reached in this budget"
+
+
+def read_interval(lo: float, hi: float, threshold: float, kind: str) -> str:
+    """A difference's interval against a threshold. ``greater``: yes when all of it lies above ``threshold``,
+    no when all of it lies below. ``within``: yes when all of it lies inside (-threshold, threshold), no when
+    all of it lies outside on one side. Otherwise it cannot tell."""
+    if kind == "greater":
+        return YES if lo > threshold else NO if hi < threshold else UNSURE
+    if kind == "within":
+        return YES if -threshold < lo and hi < threshold else NO if lo > threshold or hi < -threshold else UNSURE
+    raise ValueError(f"kind={kind!r}: greater or within")
+
+
+def judge(lo: float, hi: float, threshold: float, kind: str, n_a: int, n_b: int, cfg: StatsConfig) -> str:
+    """yes / no / cannot tell from the interval, once both sides have ``verdict_seeds`` seeds; else too few."""
+    n = min(n_a, n_b)
+    if n < cfg.verdict_seeds or not (np.isfinite(lo) and np.isfinite(hi)):
+        return too_few(n)
+    return read_interval(lo, hi, threshold, kind)

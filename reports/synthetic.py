@@ -118,7 +118,7 @@ def records(seeds=(0, 1, 2), epochs: int = 20, eval_episodes: int = 20, level: d
 
 
 def _ema(raw):
-    from caher.trainer import ema
+    from .stats import ema  # eq. 20 as the trainer logs it
 
     return ema(raw)
 
@@ -136,6 +136,34 @@ def frame(recs: list[dict]) -> pd.DataFrame:
         for e in range(n):
             rows.append({**base, "epoch": e + 1, **{col: float(r["metrics"][k][e]) for k, col in METRICS.items()}})
     return normalize(pd.DataFrame(rows))
+
+
+def trajectory_frame(recs: list[dict], run_ids: list[str] | None = None) -> pd.DataFrame:
+    """The trajectory table (reports.trajectories) of the λ-grid runs among ``recs``, at their last epoch, as
+    ``frame`` names their runs (``synthetic0000``, ...), without a store."""
+    from .trajectories import from_states
+
+    parts = []
+    for i, r in enumerate(recs):
+        if "lambda" not in r["cell"]["experiments"]:
+            continue
+        n = len(r["metrics"]["eval/success_rate"])
+        run = {"run_id": (run_ids or [f"synthetic{j:04d}" for j in range(len(recs))])[i], "cell": r["cell"]["cell"],
+               "action_l2": r["cell"]["l2"], "seed": r["seed"], "epoch": n}
+        parts.append(from_states(eval_npz(r["cell"], r["seed"], n), run))
+    return pd.concat(parts, ignore_index=True)
+
+
+def floor_frame(recs: list[dict], rate: float = 0.1) -> pd.DataFrame:
+    """A chance-floor table (reports.floor) covering ``recs``' eval episodes, ``rate`` of them solved (to within
+    one episode per epoch)."""
+    rows = {}
+    for r in recs:
+        n = int(r["params"]["train.eval_episodes"])
+        for e in range(1, len(r["metrics"]["eval/success_rate"]) + 1):
+            rows[(r["cell"]["task"], n, r["seed"], e)] = round(rate * n)
+    return pd.DataFrame([(t, n, s, e, n, k) for (t, n, s, e), k in sorted(rows.items())],
+                        columns=["task", "eval_episodes", "seed", "epoch", "episodes", "solved"])
 
 
 def fill_store(uri: str, profile: str = "synthetic", artifacts: bool = True, extra_statuses=("RUNNING", "FAILED"),

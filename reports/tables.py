@@ -1,24 +1,24 @@
-"""Stage two, tables: Tables 1-2 as the paper defines them (best performance, learning time) with the
-paper's numbers beside ours, the demo-count, ratio and action-loss grids, and under each table whether the
-paper's qualitative claims hold, read from bootstrap intervals over seeds."""
+"""Stage two, tables: Tables 1-2 and the demo-count, ratio and action-loss grids, built from per-seed quantities
+(reports.stats) aggregated across seeds, with the paper's numbers beside ours, each method's standing against
+the chance floor (reports.floor) and learning time as env steps to a success threshold."""
 
 from __future__ import annotations
 
+import html as _html
 import math
 from dataclasses import dataclass, field
-from functools import partial
-from itertools import combinations
 
 import numpy as np
 import pandas as pd
 
+from . import floor as floor_lib
 from . import paper
-from .paper import LABEL, OURS, TASK_LABEL, TASKS
-from .stats import (NO, UNSURE, YES, Curves, StatsConfig, auc_of, best_of, common, curves, difference_ci, improvement,
-                    summary, verdict)
-
+from .paper import LABEL, MAKE_TARGET, TASK_LABEL, TASKS
+from .stats import (Curves, StatsConfig, aggregate, aggregate_name, best_smoothed, curves, difference, final,
+                    per_seed, seed_range)
 
 # ---- selecting a grid's runs from the tidy table ---------------------------------------------------------
+
 
 def in_experiment(df: pd.DataFrame, name: str) -> pd.Series:
     """Rows whose ``caher.experiment`` list names ``name`` (a cell shared by two grids is one run in both)."""
@@ -69,72 +69,144 @@ def grouped(rows: pd.DataFrame, by: str, cfg: StatsConfig, key=None, value: str 
     return out
 
 
-# ---- claims ------------------------------------------------------------------------------------------------
+# ---- the chance floor ----------------------------------------------------------------------------------------
 
 @dataclass
-class Claim:
-    text: str
-    answer: str
-    detail: str
+class Chance:
+    """A group against the chance floor: its final success minus the floor's on the same eval episodes."""
 
-    def line(self) -> str:
-        return f"- {self.text}: **{self.answer}** ({self.detail})"
+    state: str  # "above chance" | "at chance" | "unknown" (one seed) | "no floor"
+    diff: float = float("nan")
+    lo: float = float("nan")
+    hi: float = float("nan")
+    floor_final: float = float("nan")
+    source: str = "none"  # same | pooled | none (floor.per_epoch)
+
+    @property
+    def at(self) -> bool:
+        return self.state == "at chance"
 
 
-def _fmt_ci(p: float, lo: float, hi: float, signed: bool = False) -> str:
-    digits = 3 if np.isfinite(p) and 0 < abs(p) < 0.05 else 2  # small differences (action jitter) need a third digit
-    f = f"{{:{'+' if signed else ''}.{digits}f}}"
-    if not np.isfinite(p):
+@dataclass
+class Context:
+    """What every table and claim reads beside the runs: the statistics' settings, the profile (for the make
+    commands of missing runs) and the chance-floor table."""
+
+    cfg: StatsConfig
+    profile: str = "PROFILE"
+    floor: pd.DataFrame | None = None
+
+    def make(self, experiment: str) -> str:
+        return f"make {MAKE_TARGET[experiment]} PROFILE={self.profile}"
+
+    def floor_raw(self, c: Curves, task: str) -> tuple[np.ndarray | None, str]:
+        """(seeds x epochs) success of the zero action on ``c``'s eval episodes, and its source."""
+        return floor_lib.per_epoch(self.floor, task, c.eval_episodes, c.seeds, c.epochs)
+
+    def chance(self, c: Curves, task: str) -> Chance:
+        """At chance when the interval of (final success - the floor's final success), over the same seeds and
+        epochs, does not lie wholly above 0 (reports.stats.difference; one seed: unknown)."""
+        raw, source = self.floor_raw(c, task)
+        if raw is None:
+            return Chance("no floor")
+        f = final(raw, self.cfg.final_window)
+        d, lo, hi = difference(final(c.raw, self.cfg.final_window), f, self.cfg)
+        state = "unknown" if not np.isfinite(lo) else "above chance" if lo > 0 else "at chance"
+        return Chance(state, d, lo, hi, aggregate(f, self.cfg), source)
+
+
+def floor_note(ctx: Context, groups: dict[str, dict], what: str) -> str:
+    """One line saying where a table's floor comes from."""
+    srcs = {}
+    for task, g in groups.items():
+        for c in g.values():
+            srcs.setdefault(task, set()).add(ctx.chance(c, task).source)
+    if ctx.floor is None:
+        return ("Chance floor: none (no reports/results/chance_floor.csv): compute it with "
+                "`caher-report floor --from runs.csv`.")
+    parts = []
+    for task, s in srcs.items():
+        how = ("the same eval episodes as the runs (same seeds and epochs)" if s == {"same"} else
+               f"pooled over the floor table's {floor_lib.describe(ctx.floor, task)} (the runs' own episodes are not "
+               f"all in it)" if "pooled" in s else "none")
+        parts.append(f"{TASK_LABEL[task]}: {how}")
+    return (f"Chance floor ({what}): the success of the zero action (a policy that does nothing: the goals that "
+            f"start solved), on {'; '.join(parts)}. A method is at chance when the {ctx.cfg.ci:.0%} interval of "
+            f"its final success minus the floor's does not lie wholly above 0; its learning time is then —.")
+
+
+# ---- cells ---------------------------------------------------------------------------------------------------
+
+def _num(x: float, f: str = "{:.2f}") -> str:
+    return f.format(x) if x is not None and np.isfinite(x) else "–"
+
+
+def _signed(x: float) -> str:
+    return _num(x, "{:+.2f}")
+
+
+def _steps(x: float) -> str:
+    if not np.isfinite(x):
         return "–"
-    ci = f" [{f.format(lo)}, {f.format(hi)}]" if np.isfinite(lo) else ""  # one seed: no interval
-    return f.format(p) + ci
+    return f"{x / 1e6:.2f} M" if x >= 1e6 else f"{x / 1e3:.0f} k" if x >= 1e3 else f"{x:.0f}"
 
 
-def compare(text: str, a: Curves | None, b: Curves | None, names: tuple[str, str], threshold: float, cfg: StatsConfig,
-            of=best_of, what: str = "best", use: str = "smooth") -> Claim:
-    """Claim ``of(a) - of(b) > threshold`` answered from the difference's interval."""
-    missing = [n for n, c in zip(names, (a, b)) if c is None]
-    if missing:
-        return Claim(text, UNSURE, f"no runs of {' or '.join(missing)}")
-    a, b = common(a, b)
-    d, lo, hi = difference_ci(a, b, cfg, of, use)
-    return Claim(text, verdict(lo, hi, threshold),
-                 f"{what} difference {_fmt_ci(d, lo, hi, True)}, threshold {threshold:+.2f}, {a.n} vs {b.n} seeds, "
-                 f"{len(a.epochs)} epochs")
+def agg_cell(x, cfg: StatsConfig, fmt=_num) -> str:
+    """'0.82 (0.75–0.87)': the aggregate across seeds and the range over seeds."""
+    x = np.asarray(x, float)
+    if len(x) == 0 or not np.isfinite(x).all():
+        return "–"
+    lo, hi = seed_range(x)
+    return fmt(aggregate(x, cfg)) + (f" ({fmt(lo)}–{fmt(hi)})" if len(x) > 1 else "")
 
 
-def all_of(text: str, parts: list[Claim]) -> Claim:
-    """Yes when every part is yes, no when any is no, else cannot be told."""
-    if not parts:
-        return Claim(text, UNSURE, "fewer than two groups")
-    answers = {p.answer for p in parts}
-    answer = NO if NO in answers else YES if answers == {YES} else UNSURE
-    return Claim(text, answer, "; ".join(f"{p.text}: {p.answer} ({p.detail})" for p in parts))
+def setup(c: Curves) -> str:
+    """How the group's runs ran: alone, or as one of K seeds stacked in one process (caher.stacked)."""
+    k = sorted({int(v) for v in c.per_process})
+    if k == [1]:
+        return "alone"
+    return f"1 of {k[0]} stacked" if len(k) == 1 else "mixed"
 
 
-def no_difference(text: str, groups: dict, cfg: StatsConfig, of=auc_of, what: str = "mean smoothed success") -> Claim:
-    """"No real difference": every pair's difference lies within +-cfg.same (yes), some pair's lies wholly
-    outside it (no), or the intervals cannot tell."""
-    pairs = list(combinations(groups, 2))
-    if len(pairs) == 0:
-        return Claim(text, UNSURE, "fewer than two groups with runs")
-    answers, worst = [], (0.0, 0.0, 0.0, "")
-    for u, v in pairs:
-        a, b = common(groups[u], groups[v])
-        d, lo, hi = difference_ci(a, b, cfg, of)
-        if not np.isfinite(lo):
-            answers.append(UNSURE)
-        elif -cfg.same < lo and hi < cfg.same:
-            answers.append(YES)
-        elif lo > cfg.same or hi < -cfg.same:
-            answers.append(NO)
-        else:
-            answers.append(UNSURE)
-        if abs(d) >= abs(worst[0]):
-            worst = (d, lo, hi, f"{u} vs {v}")
-    answer = NO if NO in answers else YES if set(answers) == {YES} else UNSURE
-    return Claim(text, answer, f"largest {what} difference {worst[3]}: {_fmt_ci(*worst[:3], signed=True)}, "
-                               f"band ±{cfg.same:.2f}, {len(pairs)} pairs")
+def chance_cell(ch: Chance) -> str:
+    if ch.state in ("no floor", "unknown"):
+        return {"no floor": "no floor", "unknown": "n/a (1 seed)"}[ch.state]
+    word = "at chance" if ch.at else "above"
+    return f"{word}: {_signed(ch.diff)} [{_signed(ch.lo)}, {_signed(ch.hi)}]"
+
+
+def time_cells(q: pd.DataFrame, c: Curves, ch: Chance, cfg: StatsConfig) -> tuple[str, str]:
+    """(env steps to threshold, minutes per seed to it and how the runs ran)."""
+    if ch.at:
+        return "—", "—"
+    steps = q["steps_to"].to_numpy(float)
+    if not np.isfinite(steps).all():
+        return f"not reached by {int((~np.isfinite(steps)).sum())} of {len(steps)}", "—"
+    minutes = q["minutes_to"].to_numpy(float)
+    m = aggregate(minutes, cfg)
+    return agg_cell(steps, cfg, _steps), f"{_num(m, '{:.2f}' if m < 1 else '{:.1f}')} ({setup(c)})"
+
+
+def summary(c: Curves, task: str, ctx: Context) -> dict:
+    """A group's numbers for the tables' CSVs: the per-seed quantities' aggregates and ranges, the paper-
+    comparable best of the smoothed curve, learning time and the chance standing."""
+    cfg = ctx.cfg
+    q = per_seed(c, cfg)
+    ch = ctx.chance(c, task)
+    out = {"seeds": c.n, "epochs": int(c.epochs[-1]), "eval_episodes": c.eval_episodes,
+           "aggregate": aggregate_name(c.n, cfg), "best_ema": best_smoothed(c)}
+    for k in ("best_raw", "final", "auc"):
+        x = q[k].to_numpy(float)
+        out[k], (out[f"{k}_min"], out[f"{k}_max"]) = aggregate(x, cfg), seed_range(x)
+    steps = q["steps_to"].to_numpy(float)
+    reached = np.isfinite(steps)
+    out.update({"reached": int(reached.sum()),
+                "steps_to": aggregate(steps, cfg) if reached.all() and not ch.at else np.nan,
+                "epochs_to": aggregate(q["epochs_to"], cfg) if reached.all() and not ch.at else np.nan,
+                "minutes_to": aggregate(q["minutes_to"], cfg) if reached.all() and not ch.at else np.nan,
+                "run_setup": setup(c), "chance": ch.state, "chance_diff": ch.diff, "chance_lo": ch.lo,
+                "chance_hi": ch.hi, "floor_final": ch.floor_final, "floor_source": ch.source})
+    return out
 
 
 # ---- tables ------------------------------------------------------------------------------------------------
@@ -146,21 +218,17 @@ class Table:
     reproduces: str
     numbers: pd.DataFrame  # the CSV: numeric, one row per method / grid value, task-prefixed columns
     shown: pd.DataFrame  # the Markdown/HTML view, formatted strings
-    claims: list[Claim] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
 
     def markdown(self) -> str:
         parts = [f"## {self.title}", "", f"Reproduces: {self.reproduces}", "", _markdown(self.shown)]
-        if self.claims:
-            parts += ["", "Does the paper's claim hold (from the 95 % intervals over seeds)?", ""]
-            parts += [c.line() for c in self.claims]
         if self.notes:
             parts += [""] + [f"*{n}*" for n in self.notes]
         return "\n".join(parts) + "\n"
 
     def html(self) -> str:
         """The shown table with one header group per task ("Push: best raw" -> group "Push", column "best raw")
-        and each interval on a second line, so that both tasks fit a page's width."""
+        and each range on a second line, so that both tasks fit a page's width."""
         cols = [str(c) for c in self.shown.columns]
         split = [c.split(": ", 1) if ": " in c else ["", c] for c in cols]
         top, i = [], 0
@@ -186,20 +254,19 @@ class Table:
 
 
 def _esc(s) -> str:
-    import html
-
-    return html.escape(str(s))
+    return _html.escape(str(s))
 
 
 def _cell(v) -> str:
-    """'0.83 [0.82, 0.84]' -> value, interval below in small type; '0.57 (0.86)' -> paper value greyed."""
+    """'0.83 (0.82–0.84)' -> value, range below in small type; 'above: +0.7 [..]' -> interval below."""
     v = str(v)
-    if " [" in v:
-        a, b = v.split(" [", 1)
-        return f"{_esc(a)}<br><small>[{_esc(b)}</small>"
-    if v.endswith(")") and " (" in v and (v[0].isdigit() or v[0] == "–"):
-        a, b = v.split(" (", 1)
-        return f"{_esc(a)} <span class='paper'>({_esc(b)}</span>"
+    for sep in (" (", " ["):
+        if sep in v and v.endswith(")" if sep == " (" else "]") and (v[0].isdigit() or v[0] in "–+-"):
+            a, b = v.split(sep, 1)
+            return f"{_esc(a)}<br><small>{_esc(sep.strip() + b)}</small>"
+    if v.startswith(("above: ", "at chance: ")):
+        a, b = v.split(": ", 1)
+        return f"{_esc(a)}<br><small>{_esc(b)}</small>"
     return _esc(v)
 
 
@@ -210,26 +277,61 @@ def _markdown(df: pd.DataFrame) -> str:
     return "\n".join(lines)
 
 
-def _num(x: float, f: str = "{:.2f}") -> str:
-    return f.format(x) if x is not None and np.isfinite(x) else "–"
+def _agg_header(ns, cfg: StatsConfig) -> str:
+    names = {aggregate_name(n, cfg) for n in ns} or {"mean"}
+    return "mean" if names == {"mean"} else "IQM" if names == {"IQM"} else "mean / IQM"
 
 
-def _minutes(x: float) -> str:
-    return _num(x, "{:.2f}" if np.isfinite(x) and x < 1 else "{:.1f}")  # a smoke run's seconds still show
+def ema_header(cfg: StatsConfig) -> str:
+    return "best EMA" + (" (anchored)" if cfg.ema == "anchored" else "")
 
 
-def _steps(x: float) -> str:
-    if not np.isfinite(x):
-        return "–"
-    return f"{x / 1e6:.2f} M" if x >= 1e6 else f"{x / 1e3:.0f} k" if x >= 1e3 else f"{x:.0f}"
+def ema_note(cfg: StatsConfig) -> str:
+    form = ("bias-corrected: started at 0 and divided by 1 − β^t, since eq. 20 gives no start value; "
+            "`--ema anchored` starts it at the first epoch's value instead" if cfg.ema == "bias-corrected" else
+            "anchored at the first epoch's value (S'_1 = S_1; eq. 20 gives no start value, and in this form the first "
+            "epoch keeps β^(t−1) of the weight)")
+    return (f"best EMA (paper-comparable, the paper's \"best performance\"): the maximum over epochs of the seed-mean "
+            f"curve smoothed by eq. 20 with β = {cfg.beta}, {form}.")
 
 
-def method_table(df: pd.DataFrame, table: str, cfg: StatsConfig) -> tuple[Table, dict]:
-    """Table 1 or 2: one row per method, one column group per task. Returns the table and its Curves
-    ({task: {algo: Curves}}) for the claims and figures."""
+def quantities_note(cfg: StatsConfig, ns) -> str:
+    agg = _agg_header(ns, cfg)
+    return (f"Per seed: best raw = its best epoch's success; final = its mean success over the last {cfg.final_window} "
+            f"epochs; env steps to {cfg.threshold:g} = env steps at its first epoch with success ≥ {cfg.threshold:g}. "
+            f"Across seeds: {agg} (the mean below {cfg.iqm_from} seeds, where a 25 % trimmed mean cuts nothing; the "
+            f"IQM from {cfg.iqm_from} up), the range over seeds in parentheses. Minutes are per seed and say how the "
+            f"runs ran: alone, or one of K seeds stacked in one process (the process's wall time / K, which is not the "
+            f"time of a run alone), so minutes compare only within one setup; env steps compare across setups.")
+
+
+def floor_row(groups: dict, ctx: Context, tasks) -> tuple[dict, dict]:
+    """The zero action's row, on the eval episodes of the group with the most seeds and epochs per task."""
+    num, shown = {"method": "floor", "label": "Do nothing (chance floor)"}, {}
+    for task in tasks:
+        g = groups.get(task, {})
+        c = max(g.values(), key=lambda c: (c.n, len(c.epochs)), default=None)
+        raw = ctx.floor_raw(c, task)[0] if c is not None else None
+        vals = {}
+        if raw is not None:
+            vals = {"best_raw": raw.max(axis=1), "final": final(raw, ctx.cfg.final_window), "auc": raw.mean(axis=1)}
+        for k in ("best_raw", "final", "auc"):
+            num[f"{task}.{k}"] = aggregate(vals[k], ctx.cfg) if vals else np.nan
+            num[f"{task}.{k}_min"], num[f"{task}.{k}_max"] = seed_range(vals[k]) if vals else (np.nan, np.nan)
+        shown[task] = {k: agg_cell(v, ctx.cfg) for k, v in vals.items()}
+    return num, shown
+
+
+def method_table(df: pd.DataFrame, table: str, ctx: Context) -> tuple[Table, dict]:
+    """Table 1 or 2: one row per method and a floor row, one column group per task. Returns the table and its
+    Curves ({task: {algo: Curves}}) for the claims and figures."""
+    cfg = ctx.cfg
     quality = paper.TABLE_QUALITY[table]
     groups = {t: grouped(method_rows(df, table, t), "algo", cfg) for t in TASKS}
     algos = algo_order({a for g in groups.values() for a in g} | set(paper.METHODS))
+    ns = [c.n for g in groups.values() for c in g.values()]
+    agg = _agg_header(ns, cfg)
+    th = f"{cfg.threshold:g}"
     num_rows, shown_rows = [], []
     for algo in algos:
         num = {"method": algo, "label": LABEL.get(algo, algo)}
@@ -237,77 +339,52 @@ def method_table(df: pd.DataFrame, table: str, cfg: StatsConfig) -> tuple[Table,
         for task in TASKS:
             p = paper.PAPER_TABLE[table].get(algo, {}).get(task, (np.nan, np.nan))
             c = groups[task].get(algo)
-            s = summary(c, cfg) if c is not None else {}
-            pi = improvement(groups[task][OURS], c, cfg) if c is not None and OURS in groups[task] and algo != OURS \
-                else (np.nan, np.nan, np.nan)
-            vals = {**s, "p_improve": pi[0], "p_improve_lo": pi[1], "p_improve_hi": pi[2],
-                    "paper_best": p[0], "paper_time_min": p[1]}
-            keys = ["seeds", "epochs", "best_ema", "best_ema_lo", "best_ema_hi", "best_raw"] + \
-                   (["best_ema_bc"] if cfg.bias_corrected else []) + \
-                   ["best_epoch", "time_min", "time_steps", "final_iqm", "final_iqm_lo", "final_iqm_hi",
-                    "p_improve", "p_improve_lo", "p_improve_hi", "paper_best", "paper_time_min"]
-            num.update({f"{task}.{k}": vals.get(k, np.nan) for k in keys})
+            s = summary(c, task, ctx) if c is not None else {}
+            num.update({f"{task}.{k}": v for k, v in s.items()})
+            num.update({f"{task}.paper_best": p[0], f"{task}.paper_time_min": p[1]})
             T = TASK_LABEL[task]
-            shown[f"{T}: best EMA (paper)"] = f"{_num(s.get('best_ema', np.nan))} ({_num(p[0])})"
-            shown[f"{T}: best raw"] = _num(s.get("best_raw", np.nan))
-            if cfg.bias_corrected:
-                shown[f"{T}: best bias-corr. EMA"] = _num(s.get("best_ema_bc", np.nan))
-            shown[f"{T}: minutes (paper)"] = f"{_minutes(s.get('time_min', np.nan))} ({_num(p[1], '{:.0f}')})"
-            shown[f"{T}: env steps"] = _steps(s.get("time_steps", np.nan))
-            shown[f"{T}: final IQM [95% CI]"] = _fmt_ci(s.get("final_iqm", np.nan), s.get("final_iqm_lo", np.nan),
-                                                         s.get("final_iqm_hi", np.nan))
-            shown[f"{T}: P(ours > it) [95% CI]"] = "–" if algo == OURS else _fmt_ci(*pi)
-            shown[f"{T}: seeds × epochs"] = f"{s['seeds']} × {s['epochs']}" if s else "no runs"
+            if c is not None:
+                q = per_seed(c, cfg)
+                ch = ctx.chance(c, task)
+                steps, minutes = time_cells(q, c, ch, cfg)
+                cells = [_num(s["best_ema"]), agg_cell(q["best_raw"], cfg), agg_cell(q["final"], cfg), chance_cell(ch),
+                         steps, minutes, f"{s['seeds']} × {s['epochs']}"]
+            else:
+                cells = ["–"] * 6 + ["no runs"]
+            heads = [f"{ema_header(cfg)}", f"best raw, {agg} (range)", f"final, {agg} (range)", "vs chance floor",
+                     f"env steps to {th}", f"minutes to {th}", "seeds × epochs"]
+            shown.update({f"{T}: {h}": v for h, v in zip(heads, cells)})
+            shown[f"{T}: paper: best, minutes"] = f"{_num(p[0])}, {_num(p[1], '{:.0f}')}"
         num_rows.append(num)
         shown_rows.append(shown)
+    fnum, fshown = floor_row(groups, ctx, TASKS)
+    num_rows.append(fnum)
+    row = {"Method": fnum["label"]}
+    for task in TASKS:
+        T, f = TASK_LABEL[task], fshown[task]
+        row.update({f"{T}: {ema_header(cfg)}": "–", f"{T}: best raw, {agg} (range)": f.get("best_raw", "–"),
+                    f"{T}: final, {agg} (range)": f.get("final", "–"), f"{T}: vs chance floor": "–",
+                    f"{T}: env steps to {th}": "–", f"{T}: minutes to {th}": "–", f"{T}: seeds × epochs": "–",
+                    f"{T}: paper: best, minutes": "–"})
+    shown_rows.append(row)
     what = {"table1": "Table 1 (best performance and learning time, high-quality demos; Figures 2-3)",
             "table2": "Table 2 (best performance and learning time, low-quality demos; Figures 4-5)"}[table]
     t = Table(table, f"{'Table 1' if table == 'table1' else 'Table 2'}: best performance and learning time, "
-                     f"{quality}-quality demos", what, pd.DataFrame(num_rows), pd.DataFrame(shown_rows))
-    t.notes = [
-        f"best EMA = max over epochs of the seed-mean curve smoothed by eq. 20 (β = {cfg.beta}); best raw = max of the "
-        f"unsmoothed seed-mean curve (the EMA lags ~{round(1 / (1 - cfg.beta))} epochs, so short runs understate it). "
-        f"Minutes / env steps: first epoch within {cfg.tol} of the best EMA, mean over seeds of wall time per seed "
-        f"(a seed of a K-seed process: the process's wall time / K). "
-        f"Final = mean raw success over the last {cfg.final_window} epochs per seed; IQM and P(ours > it) with "
-        f"{cfg.reps}-resample stratified percentile bootstraps over seeds (none with one seed). Paper values in parentheses.",
-    ]
+                     f"{quality}-quality demos", what, pd.DataFrame(num_rows), pd.DataFrame(shown_rows)[list(shown_rows[0])])
+    t.notes = [ema_note(cfg), quantities_note(cfg, ns), floor_note(ctx, groups, "last row"),
+               "The paper's best performance and learning time (minutes to its best on its own machine) are in the "
+               "last column of each task; its minutes and ours measure different things. The paper's claims are "
+               "judged in the section \"The paper's claims\"."]
     if table == "table2":
         t.notes.append("DDPG and DDPG+HER use no demos: their rows are Table 1's runs, as in the paper.")
     return t, groups
 
 
-def table1_claims(groups: dict, cfg: StatsConfig) -> list[Claim]:
-    """Table 1: ours ≥ DDPGfD ≥ DDPG+HER ≫ GAIL > DDPG in best performance, per task."""
-    steps = [("td3_caher", "ddpgfd", "≥", -cfg.margin), ("ddpgfd", "ddpg_her", "≥", -cfg.margin),
-             ("ddpg_her", "gail", "≫", cfg.gap), ("gail", "ddpg", ">", 0.0)]
-    out = []
-    for task in TASKS:
-        g = groups[task]
-        for a, b, rel, thr in steps:
-            text = f"{TASK_LABEL[task]}: {LABEL[a]} {rel} {LABEL[b]} in best performance"
-            out.append(compare(text, g.get(a), g.get(b), (LABEL[a], LABEL[b]), thr, cfg))
-    return out
-
-
-def table2_claims(high: dict, low: dict, cfg: StatsConfig) -> list[Claim]:
-    """Table 2: DDPGfD drops on low-quality pick-and-place ("even has a performance degradation in the
-    pick-and-place task due to the lack of high-quality demonstrations"); ours does not, and stays best."""
-    t = "pick_and_place"
-    f, o = "ddpgfd", OURS
-    return [
-        compare("Pick-and-place: DDPGfD's best performance drops from high- to low-quality demos",
-                high[t].get(f), low[t].get(f), ("DDPGfD (high)", "DDPGfD (low)"), 0.0, cfg),
-        compare("Pick-and-place, low quality: ours > DDPGfD in best performance",
-                low[t].get(o), low[t].get(f), (LABEL[o], "DDPGfD"), 0.0, cfg),
-        compare("Pick-and-place: ours does not drop with low-quality demos (low ≥ high)",
-                low[t].get(o), high[t].get(o), ("ours (low)", "ours (high)"), -cfg.margin, cfg),
-    ]
-
-
-def grid_table(df: pd.DataFrame, experiment: str, cfg: StatsConfig, value: str = "success") -> tuple[Table, dict]:
+def grid_table(df: pd.DataFrame, experiment: str, ctx: Context, traj: pd.DataFrame | None = None) -> tuple[Table, dict]:
     """The demo-count, ratio or action-loss grid of ``td3_caher``: one row per grid value, one column group per
-    (task, quality). Returns the table and {(task, quality): {value: Curves}}."""
+    (task, quality). Returns the table and {(task, quality): {value: Curves}} (the λ grid: {"success": ...,
+    "jitter": ...}). ``traj``: reports.trajectories.per_run's table, for the λ grid's object smoothness."""
+    cfg = ctx.cfg
     by, key, label, header = GRID[experiment]
     cols = [(t, q) for q in ("high", "low") for t in TASKS]
     groups = {(t, q): grouped(grid_rows(df, experiment, t, q), by, cfg, key) for t, q in cols}
@@ -315,92 +392,66 @@ def grid_table(df: pd.DataFrame, experiment: str, cfg: StatsConfig, value: str =
         if experiment == "lambda" else {}
     cols = [tq for tq in cols if groups[tq]]
     values = sorted({v for tq in cols for v in groups[tq]}, key=key)
+    ns = [c.n for tq in cols for c in groups[tq].values()]
+    agg = _agg_header(ns, cfg)
+    th = f"{cfg.threshold:g}"
     num_rows, shown_rows = [], []
     for v in values:
         num, shown = {by: v}, {header: label(v)}
         for t, q in cols:
             c = groups[(t, q)].get(v)
-            s = summary(c, cfg) if c is not None else {}
             pre, T = f"{t}.{q}", f"{TASK_LABEL[t]} ({q})"
-            for k in ("seeds", "epochs", "best_ema", "best_raw", "time_min", "time_steps", "auc", "final_iqm",
-                      "final_iqm_lo", "final_iqm_hi"):
-                num[f"{pre}.{k}"] = s.get(k, np.nan)
-            shown[f"{T}: best EMA"] = _num(s.get("best_ema", np.nan))
-            shown[f"{T}: minutes"] = _minutes(s.get("time_min", np.nan))
-            shown[f"{T}: mean EMA"] = _num(s.get("auc", np.nan))
-            if jitter:
+            s = summary(c, t, ctx) if c is not None else {}
+            num.update({f"{pre}.{k}": x for k, x in s.items()})
+            if c is None:
+                shown.update({f"{T}: final, {agg} (range)": "–", f"{T}: seeds × epochs": "no runs"})
+                continue
+            qs = per_seed(c, cfg)
+            ch = ctx.chance(c, t)
+            steps, _ = time_cells(qs, c, ch, cfg)
+            if experiment != "lambda":
+                shown[f"{T}: {ema_header(cfg)}"] = _num(s["best_ema"])
+                shown[f"{T}: best raw, {agg} (range)"] = agg_cell(qs["best_raw"], cfg)
+            shown[f"{T}: final, {agg} (range)"] = agg_cell(qs["final"], cfg)
+            shown[f"{T}: vs chance floor"] = chance_cell(ch)
+            shown[f"{T}: env steps to {th}"] = steps
+            if experiment == "lambda":
                 j = jitter[(t, q)].get(v)
-                js = summary(j, cfg) if j is not None else {}
-                for k in ("final_iqm", "final_iqm_lo", "final_iqm_hi"):
-                    num[f"{pre}.jitter_{k}"] = js.get(k, np.nan)
-                shown[f"{T}: action jitter IQM [95% CI]"] = _fmt3(js)
-                shown[f"{T}: final success IQM"] = _num(s.get("final_iqm", np.nan))
-            shown[f"{T}: seeds × epochs"] = f"{s['seeds']} × {s['epochs']}" if s else "no runs"
+                jf = final(j.raw, cfg.final_window) if j is not None else np.array([])
+                num[f"{pre}.jitter"] = aggregate(jf, cfg) if len(jf) else np.nan
+                shown[f"{T}: action jitter, {agg} (range)"] = agg_cell(jf, cfg, lambda x: _num(x, "{:.4f}"))
+                r = traj[traj["action_l2"] == v] if traj is not None and len(traj) else None
+                for k, h, f in (("jerk", "object mean ‖jerk‖ (m/s³)", "{:.1f}"), ("path_ratio", "path / straight line", "{:.2f}"),
+                                ("speed", "object speed moving (m/s)", "{:.3f}")):
+                    x = r[k].to_numpy(float) if r is not None and len(r) else np.array([])
+                    num[f"{pre}.{k}"] = aggregate(x, cfg) if len(x) else np.nan
+                    shown[f"{T}: {h}"] = agg_cell(x, cfg, lambda y, f=f: _num(y, f))
+            shown[f"{T}: seeds × epochs"] = f"{s['seeds']} × {s['epochs']}"
         num_rows.append(num)
         shown_rows.append(shown)
     meta = {
         "demos": ("demos", "Demo-count grid (td3_caher, ratio 1:1, λ = 1)", "Figures 6-9 (number of demonstrations)"),
         "ratio": ("ratio", "Demo:agent sampling-ratio grid (td3_caher, 2000 demos, λ = 1)",
                   "Figures 10-13 (sampling ratio)"),
-        "lambda": ("jitter", "Action-loss grid: action jitter per λ (td3_caher, 2000 demos, ratio 1:1)",
-                   "Figures 14-15 (effect of the action loss λ), as numbers"),
+        "lambda": ("jitter", "Action-loss grid: success, action jitter and the object's smoothness per λ (td3_caher, "
+                             "2000 demos, ratio 1:1)", "Figures 14-15 (effect of the action loss λ), as numbers"),
     }[experiment]
-    t = Table(meta[0], meta[1], meta[2], pd.DataFrame(num_rows), pd.DataFrame(shown_rows))
-    t.notes = ["mean EMA = mean over epochs of the seed-mean smoothed curve (speed and level together). "
-               "Best EMA and minutes as in Table 1."]
-    if experiment == "lambda":
+    shown_df = pd.DataFrame(shown_rows)
+    t = Table(meta[0], meta[1], meta[2], pd.DataFrame(num_rows), shown_df.fillna("–"))
+    t.notes = [quantities_note(cfg, ns), floor_note(ctx, {tq[0]: groups[tq] for tq in cols}, "per row")]
+    if experiment != "lambda":
+        t.notes.insert(0, ema_note(cfg))
+    else:
         t.notes.append(f"action jitter = mean squared difference of consecutive actions in the evaluation episodes "
-                       f"(caher.trainer.action_jitter), mean of the last {cfg.final_window} epochs per seed.")
+                       f"(caher.trainer.action_jitter), per seed its mean over the last {cfg.final_window} epochs. "
+                       f"Object |jerk|, path / straight line and speed while moving (> 0.01 m/s): per seed, the mean over "
+                       f"its last epoch's evaluation episodes with the goal in the air (all where none is), from the "
+                       f"trajectory table ({'–' if traj is None else 'present'}; `caher-report trajectories`). "
+                       f"{paper.ACTION_LOSS_FORM}")
     return t, (groups if experiment != "lambda" else {"success": groups, "jitter": jitter})
 
 
-def _fmt3(s: dict) -> str:
-    p, lo, hi = s.get("final_iqm", np.nan), s.get("final_iqm_lo", np.nan), s.get("final_iqm_hi", np.nan)
-    if not np.isfinite(p):
-        return "–"
-    return f"{p:.3f}" + (f" [{lo:.3f}, {hi:.3f}]" if np.isfinite(lo) else "")
-
-
-def ratio_claims(groups: dict, cfg: StatsConfig) -> list[Claim]:
-    """"when the sampling ratio between demonstrations and experiences is between 3:1 and 1:7, there is
-    almost no difference in the learning curves" (Figures 10-11; for low quality, Figures 12-13, too)."""
-    out = []
-    for (t, q), g in groups.items():
-        sub = {r: c for r, c in g.items() if r in ("3:1", "1:1", "1:3", "1:7")}
-        out.append(no_difference(f"{TASK_LABEL[t]} ({q}): no real difference between ratios 3:1 … 1:7", sub, cfg))
-    return out
-
-
-def count_claims(groups: dict, cfg: StatsConfig) -> list[Claim]:
-    """Figures 6-9: 2000 and 20000 demos give "almost identical" curves; 20 demos learn "obviously" slower."""
-    out = []
-    for (t, q), g in groups.items():
-        T = f"{TASK_LABEL[t]} ({q})"
-        out.append(no_difference(f"{T}: no real difference between 2000 and 20000 demos",
-                                 {n: g[n] for n in (2000, 20000) if n in g}, cfg))
-        out.append(compare(f"{T}: 2000 demos learn faster than 20 (mean smoothed success)", g.get(2000), g.get(20),
-                           ("2000 demos", "20 demos"), 0.0, cfg, auc_of, "mean EMA"))
-    return out
-
-
-def lambda_claims(jitter: dict, cfg: StatsConfig) -> list[Claim]:
-    """Figures 14-15: "larger the action loss parameter λ is, the smoother the action is"."""
-    out = []
-    for (t, q), g in jitter.items():
-        if not g:
-            continue
-        lams = sorted(g, key=float)
-        final = partial(_final_mean, window=cfg.final_window)
-        parts = [compare(f"jitter λ={a} > λ={b}", g[a], g[b], (f"λ={a}", f"λ={b}"), 0.0, cfg, final, "final jitter",
-                         "raw") for a, b in zip(lams, lams[1:])]
-        out.append(all_of(f"{TASK_LABEL[t]} ({q}): action jitter falls as λ grows", parts))
-    return out
-
-
-def _final_mean(x: np.ndarray, window: int) -> np.ndarray:
-    """Seed mean of the last ``window`` epochs' mean of (B, seeds, epochs) raw curves."""
-    return x[..., -window:].mean(axis=(-2, -1))
-
+# ---- per-seed curves as text (caher-report curves) -----------------------------------------------------------
 
 def seed_curves_md(df: pd.DataFrame, threshold: float = 0.9) -> str:
     """Every run's raw eval success per epoch, a row per (cell, seed), then the mean and the sample standard

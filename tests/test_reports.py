@@ -1,29 +1,44 @@
-"""caher-report on synthetic MLflow stores (reports.synthetic: hand-made runs, no training). Everything is
-written under tmp_path."""
+"""caher-report on hand-made tables and synthetic MLflow stores (reports.synthetic: hand-made runs, no training).
+Everything is written under tmp_path."""
+
+import gzip
 
 import numpy as np
 import pandas as pd
 import pytest
 
-from reports import synthetic, tables
+from reports import claims, synthetic, tables, trajectories
 from reports.cli import main
 from reports.gather import normalize
 from reports.paper import FIGURES
-from reports.stats import NO, UNSURE, YES, StatsConfig, curves, ema, ema_bias_corrected
+from reports.stats import AT_CHANCE, NO, YES, StatsConfig, curves, ema_bias_corrected
 
-CFG = StatsConfig(reps=500)
+CFG = StatsConfig()
 PROFILE = "synthetic"
 
 
-def hand_frame(raws: dict[int, list[float]], wall_per_epoch: dict[int, float], algo="td3_caher", task="push") -> pd.DataFrame:
-    """A tidy table of one Table 1 cell with the given raw success per seed."""
+def hand_frame(raws: dict[int, list[float]], wall_per_epoch: float = 60.0, algo="td3_caher", task="push",
+               per_process: float = 1.0, quality="high") -> pd.DataFrame:
+    """A tidy table of one Table 1 cell with the given raw success per seed, 20 eval episodes per epoch."""
     rows = []
     for seed, raw in raws.items():
         for e, v in enumerate(raw, start=1):
-            rows.append({"run_id": f"r{seed}", "algo": algo, "task": task, "demo_quality": "high", "demo_count": 2000,
-                         "ratio": "1:1", "action_l2": "1", "experiments": "table1", "seed": seed, "cell": algo,
-                         "epoch": e, "success": v, "env_steps": 5000.0 * e, "wall_time_s": wall_per_epoch[seed] * e})
+            rows.append({"run_id": f"{algo}-{task}-{seed}", "algo": algo, "task": task,
+                         "demo_quality": "none" if algo in ("ddpg", "ddpg_her") else quality, "demo_count": 2000,
+                         "ratio": "1:1", "action_l2": "1", "experiments": "table1", "seed": seed, "cell": f"{algo}/{task}",
+                         "epoch": e, "success": v, "env_steps": 5000.0 * e, "wall_time_s": wall_per_epoch * e,
+                         "eval_episodes": 20.0, "seeds_per_process": per_process})
     return normalize(pd.DataFrame(rows))
+
+
+def floor_table(rate: float = 0.1, seeds=range(5), epochs=range(1, 7), tasks=("push", "pick_and_place")) -> pd.DataFrame:
+    """A chance-floor table: ``rate`` of 20 eval episodes solved in every (seed, epoch)."""
+    return pd.DataFrame([(t, 20, s, e, 20, round(20 * rate)) for t in tasks for s in seeds for e in epochs],
+                        columns=["task", "eval_episodes", "seed", "epoch", "episodes", "solved"])
+
+
+def ctx(floor=None, profile="quick") -> tables.Context:
+    return tables.Context(CFG, profile, floor_table() if floor is None else floor)
 
 
 @pytest.fixture(scope="module")
@@ -31,88 +46,165 @@ def store(tmp_path_factory):
     d = tmp_path_factory.mktemp("store")
     uri = f"sqlite:///{d / 'mlruns.db'}"
     n = synthetic.fill_store(uri, PROFILE, seeds=(0, 1), epochs=12, eval_episodes=20)
-    return uri, n
+    floor = d / "floor.csv"
+    synthetic.floor_frame(synthetic.records(seeds=(0, 1), epochs=12, eval_episodes=20), 0.1).to_csv(floor, index=False)
+    return uri, n, floor
 
 
 @pytest.fixture(scope="module")
 def built(store, tmp_path_factory):
-    uri, _ = store
+    uri, _, floor = store
     out = tmp_path_factory.mktemp("out")
-    assert main(["build", "--profile", PROFILE, "--tracking-uri", uri, "--out", str(out / "store"), "--reps", "300"]) == 0
+    assert main(["build", "--profile", PROFILE, "--tracking-uri", uri, "--out", str(out / "store"), "--floor", str(floor)]) == 0
     return out / "store"
 
 
-def test_ema_is_eq20_by_hand():
-    # S'_1 = S_1, S'_t = 0.9 S'_{t-1} + 0.1 S_t
-    np.testing.assert_allclose(ema([0.0, 1.0, 1.0, 0.5], 0.9), [0.0, 0.1, 0.19, 0.221])
-    # bias-corrected: s_t = 0.9 s_{t-1} + 0.1 x_t from s_0 = 0, divided by 1 - 0.9^t
-    np.testing.assert_allclose(ema_bias_corrected([1.0, 0.0], 0.9), [1.0, 0.09 / 0.19])
-    # the report's curves are smoothed by it
-    c = curves(hand_frame({0: [0.0, 1.0, 1.0, 0.5]}, {0: 60.0}), CFG)
-    np.testing.assert_allclose(c.smooth[0], [0.0, 0.1, 0.19, 0.221])
+# ---- numbers of known curves ---------------------------------------------------------------------------------
 
-
-def test_best_performance_and_learning_time_known_curve():
-    # raw success 0 then 1 for 29 epochs on both seeds: smoothed S'_t = 1 - 0.9^(t-1), best at t = 30,
-    # 1 - 0.9^29 = 0.95290; within 0.01 of it first at t = 29 (0.9^28 = 0.0523 <= 0.9^29 + 0.01 < 0.9^27).
-    raw = [0.0] + [1.0] * 29
-    df = hand_frame({0: raw, 1: raw}, {0: 60.0, 1: 120.0})
-    t, _ = tables.method_table(df, "table1", CFG)
+def test_tables_aggregate_per_seed_quantities_of_known_curves():
+    # seeds 0 and 2 reach 0.5 at epoch 2, seed 1 at epoch 4; finals over the last 3 epochs 0.9, 0.6, 0.8
+    raws = {0: [0.0, 0.6, 0.9, 0.9, 0.9], 1: [0.1, 0.2, 0.4, 0.6, 0.8], 2: [0.0, 0.5, 0.7, 0.8, 0.9]}
+    t, groups = tables.method_table(hand_frame(raws), "table1", ctx())
     row = t.numbers.set_index("method").loc["td3_caher"]
-    assert row["push.best_ema"] == pytest.approx(1 - 0.9 ** 29)
-    assert row["push.best_raw"] == 1.0
-    assert row["push.best_epoch"] == 29
-    assert row["push.time_min"] == pytest.approx((29 * 60 + 29 * 120) / 2 / 60)  # 43.5 min, seed mean
-    assert row["push.time_steps"] == 29 * 5000
+    assert row["push.best_raw"] == pytest.approx(0.9 * 2 / 3 + 0.8 / 3) and row["push.best_raw_min"] == 0.8
+    assert row["push.final"] == pytest.approx((0.9 + 0.6 + 0.8) / 3)
+    assert row["push.steps_to"] == pytest.approx((10000 + 20000 + 10000) / 3)
+    assert row["push.minutes_to"] == pytest.approx((2 + 4 + 2) / 3)  # 60 s per epoch, alone
+    assert row["push.run_setup"] == "alone" and row["push.aggregate"] == "mean"
+    smoothed = np.mean([ema_bias_corrected(r) for r in raws.values()], axis=0)
+    assert row["push.best_ema"] == pytest.approx(smoothed.max())
     assert row["push.paper_best"] == 1.00 and row["push.paper_time_min"] == 241
-    assert row["push.seeds"] == 2 and row["push.epochs"] == 30
-    # the same seeds as one 2-seed process (caher.stacked): both log the process's clock, 120 s per epoch;
-    # the learning time is its share per seed, 60 s per epoch
-    stacked = hand_frame({0: raw, 1: raw}, {0: 120.0, 1: 120.0}).assign(seeds_per_process=2.0)
-    t, _ = tables.method_table(stacked, "table1", CFG)
-    assert t.numbers.set_index("method").loc["td3_caher", "push.time_min"] == pytest.approx(29 * 60 / 60)
+    # the same seeds as one 2-seed process (caher.stacked) log the process's clock, 120 s per epoch; a seed's
+    # share is 60 s per epoch, and the table says how the runs ran
+    stacked = hand_frame(raws, wall_per_epoch=120.0, per_process=2.0)
+    t, _ = tables.method_table(stacked, "table1", ctx())
+    row = t.numbers.set_index("method").loc["td3_caher"]
+    assert row["push.minutes_to"] == pytest.approx(8 / 3) and row["push.run_setup"] == "1 of 2 stacked"
+    assert "2.7 (1 of 2 stacked)" in t.markdown()
+    # the floor row: the zero action's success on the same eval episodes
+    floor = t.numbers.set_index("method").loc["floor"]
+    assert floor["push.final"] == pytest.approx(0.1) and floor["push.best_raw"] == pytest.approx(0.1)
 
 
-def _claims(table, **kw):
-    kw = {"eval_episodes": 100, **kw}  # less binomial noise than 20: the equivalence band is narrow
-    df = synthetic.frame(synthetic.records(seeds=(0, 1, 2, 3, 4), epochs=15, only={"table1", "table2", "ratio"}, **kw))
-    _, g1 = tables.method_table(df, "table1", CFG)
-    _, g2 = tables.method_table(df, "table2", CFG)
-    if table == "table1":
-        claims = tables.table1_claims(g1, CFG)
-    elif table == "table2":
-        claims = tables.table2_claims(g1, g2, CFG)
-    else:
-        claims = tables.ratio_claims(tables.grid_table(df, "ratio", CFG)[1], CFG)
-    return {c.text: c.answer for c in claims}
+def test_a_method_at_the_floor_is_at_chance_and_has_no_learning_time():
+    at_floor = {s: [0.1, 0.1, 0.6, 0.1, 0.1, 0.1] for s in range(3)}  # one lucky epoch reaches 0.5
+    learned = {s: [0.2, 0.6, 0.8, 0.9, 0.9, 0.9 - 0.05 * s] for s in range(3)}
+    df = pd.concat([hand_frame(at_floor, algo="gail"), hand_frame(learned)])
+    t, groups = tables.method_table(df, "table1", ctx())
+    c = ctx()
+    assert c.chance(groups["push"]["gail"], "push").at
+    assert c.chance(groups["push"]["td3_caher"], "push").state == "above chance"
+    row = t.shown.set_index("Method").loc["GAIL"]
+    assert row["Push: env steps to 0.5"] == "—" and row["Push: minutes to 0.5"] == "—"
+    assert row["Push: vs chance floor"].startswith("at chance")
+    # no floor table: the standing is unknown, and the table says how to make the floor
+    t, _ = tables.method_table(df, "table1", tables.Context(CFG, "quick", None))
+    assert "no floor" in t.markdown() and "caher-report floor" in t.markdown()
 
 
-def test_claims_flip_with_the_ordering():
-    gail_ddpg = "Push: GAIL > DDPG in best performance"
-    ours_fd = "Pick-and-place: Ours (TD3+CAHER) ≥ DDPGfD in best performance"
-    paper = _claims("table1", half={"td3_caher": 2.5})
-    assert paper[gail_ddpg] == YES and paper[ours_fd] == YES
-    flipped = _claims("table1", level={"gail": 0.2, "ddpg": 0.9, "td3_caher": 0.5})
-    assert flipped[gail_ddpg] == NO and flipped[ours_fd] == NO
+def test_floor_uses_the_runs_own_eval_episodes_or_says_it_pooled():
+    from reports import floor
 
-    drop = "Pick-and-place: DDPGfD's best performance drops from high- to low-quality demos"
-    assert _claims("table2")[drop] == YES
-    assert _claims("table2", top={"ddpgfd/pick_and_place/high/n2000/r1:1/l1": 0.5,
-                                  "ddpgfd/pick_and_place/low/n2000/r1:1/l1": 1.0})[drop] == NO
-
-    same = "Push (high): no real difference between ratios 3:1 … 1:7"
-    quiet = {"half": {"td3_caher": 2.0}, "eval_episodes": 1000}
-    assert _claims("ratio", **quiet)[same] == YES
-    assert _claims("ratio", **quiet, top={"td3_caher/push/high/n2000/r1:7/l1": 0.3})[same] == NO
+    table = floor_table(0.1, seeds=range(3), epochs=range(1, 4))
+    table.loc[(table["seed"] == 1) & (table["epoch"] == 2), "solved"] = 6
+    raw, src = floor.per_epoch(table, "push", 20, [0, 1], [1, 2])
+    assert src == "same" and raw.tolist() == [[0.1, 0.1], [0.1, 0.3]]
+    raw, src = floor.per_epoch(table, "push", 20, [0, 7], [1, 2])  # seed 7 is not in the table
+    assert src == "pooled" and raw[0, 0] == pytest.approx((2 * 8 + 6) / (20 * 9))
+    assert floor.per_epoch(table, "slide", 20, [0], [1])[1] == "none"
 
 
-def test_one_seed_cannot_tell():
-    df = synthetic.frame(synthetic.records(seeds=(0,), epochs=15, only={"table1"}))
-    _, g1 = tables.method_table(df, "table1", CFG)
-    assert {c.answer for c in tables.table1_claims(g1, CFG)} == {UNSURE}
+# ---- claims --------------------------------------------------------------------------------------------------
+
+def _t1(reach: dict[str, int], seeds=range(5), at_floor=("gail", "ddpg", "ddpg_her"), profile="quick"):
+    """Table 1 on push: each learning algo's seeds jump from 0.2 to 0.9 at epoch ``reach[algo]``; the others sit
+    on the floor (0.1)."""
+    parts = []
+    for algo in ("gail", "ddpg", "ddpg_her", "ddpgfd", "td3_caher"):
+        if algo in at_floor:
+            raws = {s: [0.1] * 6 for s in seeds}
+        else:
+            raws = {s: [0.2] * (reach[algo] - 1) + [0.9 - 0.01 * s] * (7 - reach[algo]) for s in seeds}
+        parts.append(hand_frame(raws, algo=algo))
+    c = ctx(profile=profile)
+    _, g1 = tables.method_table(pd.concat(parts), "table1", c)
+    _, g2 = tables.method_table(pd.concat(parts), "table2", c)
+    return {v.statement: v.answer for v in claims.table_claims(c, g1, g2)}
 
 
-def test_every_figure_and_table_is_written(built, store):
+def test_table1_claims_flip_with_the_runs_and_say_why_they_cannot_tell():
+    same = "Push: ours ≈ DDPGfD in speed"
+    assert _t1({"ddpgfd": 3, "td3_caher": 3})[same] == YES
+    assert _t1({"ddpgfd": 6, "td3_caher": 3})[same] == NO
+    # GAIL and DDPG at the floor: their comparisons say so, not "no"
+    out = _t1({"ddpgfd": 3, "td3_caher": 3})
+    assert out["Push: ours faster than GAIL"] == AT_CHANCE and out["Push: DDPG very poor"] == AT_CHANCE
+    out = _t1({"ddpgfd": 3, "td3_caher": 3, "gail": 5}, at_floor=("ddpg", "ddpg_her"))
+    assert out["Push: ours faster than GAIL"] == YES
+    # three seeds a side: too few for a yes or no, and that is not "no runs"
+    assert _t1({"ddpgfd": 3, "td3_caher": 3}, seeds=range(3))[same] == "too few seeds (n = 3)"
+    # no pick-and-place or Table 2 runs at all
+    assert out["Pick-and-place: ours ≈ DDPGfD in speed"] == "no runs: `make reproduce-table1 PROFILE=quick`"
+    assert out["Pick-and-place, low-quality demos: DDPGfD below ours"] == "no runs: `make reproduce-table2 PROFILE=quick`"
+
+
+def _synthetic_claims(kind, **kw):
+    kw = {"eval_episodes": 1000, **kw}  # little binomial noise
+    recs = synthetic.records(seeds=(0, 1, 2, 3, 4), epochs=8, only={"table1", "table2", "ratio"}, **kw)
+    c = tables.Context(CFG, PROFILE, synthetic.floor_frame(recs, 0.02))
+    df = synthetic.frame(recs)
+    if kind == "ratio":
+        return {v.statement: v.answer for v in claims.ratio_claims(c, tables.grid_table(df, "ratio", c)[1])}
+    _, g1 = tables.method_table(df, "table1", c)
+    _, g2 = tables.method_table(df, "table2", c)
+    return {v.statement: v.answer for v in claims.table_claims(c, g1, g2)}
+
+
+def test_synthetic_claims_flip_with_the_ordering():
+    poor = "Push: DDPG very poor"
+    assert _synthetic_claims("t")[poor] == YES
+    assert _synthetic_claims("t", level={"ddpg": 0.95}, half={"ddpg": 2.5})[poor] == NO
+    below = "Pick-and-place, low-quality demos: DDPGfD below ours"
+    assert _synthetic_claims("t")[below] == YES
+    assert _synthetic_claims("t", top={"ddpgfd/pick_and_place/low/n2000/r1:1/l1": 1.0,
+                                       "td3_caher/pick_and_place/low/n2000/r1:1/l1": 0.6})[below] == NO
+    alike, slower = "Push (Figure 10): ratios 3:1 … 1:7 alike in speed", "Push (Figure 10): 7:1 slower than 1:1"
+    quiet = _synthetic_claims("ratio", half={"td3_caher": 2.5})  # 7:1 rises 1.5x slower (reports.synthetic)
+    assert quiet[alike] == YES and quiet[slower] == YES
+    assert _synthetic_claims("ratio", half={"td3_caher": 2.5}, top={"td3_caher/push/high/n2000/r1:7/l1": 0.55})[alike] == NO
+
+
+# ---- trajectories ----------------------------------------------------------------------------------------------
+
+def test_smoothness_of_known_paths():
+    t = np.linspace(0, 1, 51)[:, None]
+    straight = (np.array([0.0, 0.0, 0.4]) + t * [0.1, 0.0, 0.1])[None]  # constant velocity
+    zigzag = straight + np.where(np.arange(51) % 2, 0.01, 0.0)[None, :, None] * [0, 1, 0]
+    assert trajectories.mean_jerk(straight)[0] == pytest.approx(0.0, abs=1e-6)
+    assert trajectories.mean_jerk(zigzag)[0] > 100
+    assert trajectories.path_ratio(straight)[0] == pytest.approx(1.0)
+    assert trajectories.path_ratio(zigzag)[0] > 1.5
+    assert np.isnan(trajectories.path_ratio(np.zeros((1, 51, 3)))[0])  # an object that never moved
+    goal = np.array([[0.1, 0.0, 0.6], [0.1, 0.0, 0.4]])
+    assert trajectories.goal_in_air(np.concatenate([straight, straight]), goal).tolist() == [True, False]
+
+
+def test_trajectory_table_round_trip_and_per_run_smoothness(tmp_path):
+    recs = synthetic.records(seeds=(0, 1, 2), epochs=4, only={"lambda"})
+    table = synthetic.trajectory_frame(recs)
+    path = tmp_path / "trajectories.csv.gz"
+    trajectories.write(table, path)
+    assert gzip.open(path).read(40)  # compressed
+    back = trajectories.read(path)
+    runs = trajectories.per_run(back)
+    assert len(runs) == 12 and set(runs["used"]) == {"goal in the air"}
+    jerk = runs.groupby("action_l2")["jerk"].mean()
+    assert jerk["0"] > jerk["1"] > jerk["5"] > jerk["10"]  # the synthetic jitter shrinks as λ grows
+
+
+# ---- the built report ------------------------------------------------------------------------------------------
+
+def test_every_figure_table_and_claim_is_written(built, store):
     for fig in FIGURES:
         names = [fig.name] + ([f"{fig.name}_steps"] if fig.kind in ("methods", "count", "ratio") else [])
         for name in names:
@@ -127,36 +219,90 @@ def test_every_figure_and_table_is_written(built, store):
     md = (built / "index.md").read_text()
     assert "1 FAILED, 1 RUNNING" in md and f"finished runs: {store[1]}" in md
     t1 = pd.read_csv(built / "table1.csv").set_index("method")
-    assert list(t1.index) == ["gail", "ddpg", "ddpg_her", "ddpgfd", "td3_caher"]
-    assert (t1["push.seeds"] == 2).all()
+    assert list(t1.index) == ["gail", "ddpg", "ddpg_her", "ddpgfd", "td3_caher", "floor"]
+    assert (t1.loc["td3_caher":"td3_caher", "push.seeds"] == 2).all()
+    # every claim of the paper, each with a verdict (two seeds: too few) or the runs it lacks
+    cl = pd.read_csv(built / "claims.csv")
+    assert len(cl) >= 25 and cl["answer"].str.len().gt(0).all()
+    assert set(cl["where"]) >= {"Table 1 (Figures 2-3)", "Table 2 (Figures 4-5)", "Figures 14-15 (action loss λ, pick-and-place)"}
+    assert cl["answer"].str.startswith(("too few seeds (n = 2)", "at chance", "success")).all()
+    assert "The paper's claims" in md and "> In fact, we have achieved almost the same learning speed" in md
+    assert (built / "trajectories.csv.gz").exists()
+
+
+def test_provenance_names_the_cpu_and_no_machine_path(built, store, tmp_path):
+    md = (built / "index.md").read_text()
+    assert "- runs' CPU: " in md and "(this machine's; the runs do not record theirs)" in md
+    assert "- report built on: " in md
+    for text in (md, (built / "index.html").read_text()):
+        assert str(tmp_path.parent.parent) not in text  # no pytest tmp path, no store path
+    assert "sqlite:///<outside the project>/mlruns.db" in md
+
+
+def test_index_anchors_are_githubs_and_backticks_are_code_in_html(built):
+    from reports.index import anchor
+
+    assert anchor("Demo-count grid (td3_caher, ratio 1:1, λ = 1)") == "demo-count-grid-td3_caher-ratio-11-λ--1"
+    md = (built / "index.md").read_text()
+    assert "](#demo-count-grid-td3_caher-ratio-11-λ--1)" in md
+    html = (built / "index.html").read_text()
+    assert "<code>" in html and "`" not in html.split("</style>", 1)[1]
 
 
 def test_report_run_is_logged_and_left_out(built, store, tmp_path):
     from mlflow.tracking import MlflowClient
 
-    uri, n = store
+    uri, n, _ = store
     client = MlflowClient(tracking_uri=uri)
-    exp = client.get_experiment_by_name(f"caher-{PROFILE}")
+    exp = client.get_experiment_by_name(f"caher-{PROFILE}-reports")  # reports have an experiment of their own
     reports = client.search_runs([exp.experiment_id], "tags.`caher.report` = 'true'")
-    assert len(reports) >= 1 and reports[0].info.run_name == "report"
+    assert len(reports) >= 1 and reports[0].info.run_name.startswith("report-")
     assert "table1.md" in [a.path for a in client.list_artifacts(reports[0].info.run_id)]
     csv = tmp_path / "runs.csv"
     assert main(["export", "--profile", PROFILE, "--tracking-uri", uri, "-o", str(csv)]) == 0
     assert pd.read_csv(csv)["run_id"].nunique() == n  # the report run is not read back as a run
 
 
-def test_from_csv_gives_the_same_tables(built, store, tmp_path, capsys):
-    uri, _ = store
-    csv = tmp_path / "runs.csv"
-    assert main(["export", "--profile", PROFILE, "--tracking-uri", uri, "-o", str(csv)]) == 0
-    out = tmp_path / "csv"
-    assert main(["build", "--from", str(csv), "--out", str(out), "--reps", "300"]) == 0
-    for t in ("table1", "table2", "demos", "ratio", "jitter"):
+def test_from_csv_and_trajectories_gives_the_same_report(built, store, tmp_path):
+    uri, _, floor = store
+    d = tmp_path / "csv"
+    assert main(["export", "--profile", PROFILE, "--tracking-uri", uri, "-o", str(d / "runs.csv")]) == 0
+    assert main(["trajectories", "--profile", PROFILE, "--tracking-uri", uri, "-o", str(d / "trajectories.csv.gz")]) == 0
+    out = tmp_path / "out"
+    assert main(["build", "--from", str(d / "runs.csv"), "--out", str(out), "--floor", str(floor)]) == 0
+    for t in ("table1", "table2", "demos", "ratio", "jitter", "claims"):
         assert (out / f"{t}.csv").read_text() == (built / f"{t}.csv").read_text(), t
+    for t in ("table1", "table2", "demos", "ratio", "jitter", "claims"):
         assert (out / f"{t}.md").read_text() == (built / f"{t}.md").read_text(), t
-    assert (out / "fig02_push_high.png").exists() and (out / "fig13_pick_and_place_low_ratio.pdf").exists()
-    assert not (out / "fig14_pick_and_place_trajectory.png").exists()
-    assert "skipped when building from a CSV" in (out / "index.md").read_text()
+    assert (out / "fig14_pick_and_place_trajectory.png").exists() and (out / "fig14_pick_and_place_smoothness.pdf").exists()
+    assert "- runs' CPU: unknown" in (out / "index.md").read_text()
+    # the same CSV without its trajectory table: Figures 14-15 are listed with the command that makes them
+    bare = tmp_path / "bare"
+    bare.mkdir()
+    (bare / "runs.csv").write_text((d / "runs.csv").read_text())
+    out2 = tmp_path / "out2"
+    assert main(["build", "--from", str(bare), "--out", str(out2), "--floor", str(floor), "--formats", "png"]) == 0
+    assert not (out2 / "fig14_pick_and_place_trajectory.png").exists() and not list(out2.glob("*.pdf"))
+    md = (out2 / "index.md").read_text()
+    assert "## Not built" in md and f"caher-report trajectories --profile {PROFILE} -o " in md
+    assert "no trajectory table" in (out2 / "claims.md").read_text()
+
+
+def test_build_from_several_csvs_is_their_union_and_refuses_two_runs_of_one_seed(tmp_path, capsys):
+    a = hand_frame({0: [0.2, 0.6], 1: [0.3, 0.7]})
+    b = hand_frame({0: [0.1, 0.1]}, algo="ddpg")
+    for name, df in (("a", a), ("b", b)):
+        (tmp_path / name).mkdir()
+        df.to_csv(tmp_path / name / "runs.csv", index=False)
+    out = tmp_path / "out"
+    assert main(["build", "--from", str(tmp_path / "a" / "runs.csv"), str(tmp_path / "b"), "--out", str(out),
+                 "--formats", "png"]) == 0
+    assert pd.read_csv(out / "runs.csv")["run_id"].nunique() == 3
+    a2 = a.assign(run_id="another-run")
+    (tmp_path / "c").mkdir()
+    a2.to_csv(tmp_path / "c" / "runs.csv", index=False)
+    err = _one_line_error(capsys, ["build", "--from", str(tmp_path / "a"), str(tmp_path / "c"), "--out", str(out)])
+    assert "has two runs" in err and "seed 0" in err
 
 
 def _one_line_error(capsys, argv):
@@ -173,6 +319,8 @@ def test_empty_store_or_profile_is_one_line_error(tmp_path, capsys, store):
     assert not (tmp_path / "nothing.db").exists()  # reading does not create a store
     err = _one_line_error(capsys, ["export", "--profile", "paper", "--tracking-uri", store[0], "-o", str(tmp_path / "x.csv")])
     assert "caher-paper" in err and "make reproduce-table1 PROFILE=paper" in err
+    err = _one_line_error(capsys, ["floor"])
+    assert "--from CSV or --eval-episodes" in err
 
     # a profile whose only run is still running
     from mlflow.tracking import MlflowClient
@@ -186,21 +334,37 @@ def test_empty_store_or_profile_is_one_line_error(tmp_path, capsys, store):
     assert "make reproduce-table1 PROFILE=smoke" in err
 
 
-def test_smoke_sized_store_builds(tmp_path):
+def test_smoke_sized_store_builds_and_says_it_learns_nothing(tmp_path):
     # the smoke profile: one seed, one epoch; no bands, no intervals, and still every figure of its grids
     uri = f"sqlite:///{tmp_path / 'mlruns.db'}"
     synthetic.fill_store(uri, "smoke", seeds=(0,), epochs=1, eval_episodes=2, only={"table1", "lambda"}, extra_statuses=())
     out = tmp_path / "out"
-    assert main(["build", "--profile", "smoke", "--tracking-uri", uri, "--out", str(out), "--no-log"]) == 0
+    assert main(["build", "--profile", "smoke", "--tracking-uri", uri, "--out", str(out), "--no-log", "--formats", "png"]) == 0
     for name in ("fig02_push_high", "fig03_pick_and_place_high", "fig14_pick_and_place_trajectory",
-                 "fig15_pick_and_place_speed", "table1", "jitter"):
+                 "fig15_pick_and_place_speed", "fig14_pick_and_place_smoothness", "table1", "jitter"):
         assert any(out.glob(f"{name}.*")), name
-    assert "not enough seeds to tell" in (out / "table1.md").read_text()
+    assert "too few seeds (n = 1)" in (out / "claims.md").read_text()
     md = (out / "index.md").read_text()
+    assert md.split("\n")[2].startswith("**These runs learn nothing")
     assert "make reproduce-table2 PROFILE=smoke" in md and "make sweep-ratio PROFILE=smoke" in md  # what is missing
 
 
-def test_readme_section_is_the_reports_table_between_its_markers(built, tmp_path):
+def test_floor_command_reproduces_the_committed_floor(tmp_path):
+    from reports import floor
+
+    committed = floor.read()
+    assert committed is not None, "reports/results/chance_floor.csv is missing: `caher-report floor`"
+    out = tmp_path / "floor.csv"
+    assert main(["floor", "--eval-episodes", "20", "--seeds", "1", "--epochs", "2", "--tasks", "push", "-o", str(out)]) == 0
+    row = pd.read_csv(out).iloc[0]
+    want = committed[(committed["task"] == "push") & (committed["eval_episodes"] == 20) & (committed["seed"] == 1)
+                     & (committed["epoch"] == 2)].iloc[0]
+    assert (row["episodes"], row["solved"]) == (want["episodes"], want["solved"])
+    assert main(["floor", "--eval-episodes", "20", "--seeds", "1", "--epochs", "2", "--tasks", "push", "-o", str(out)]) == 0
+    assert len(pd.read_csv(out)) == 1  # nothing computed twice
+
+
+def test_readme_section_is_the_reports_table_and_claims_between_its_markers(built, tmp_path):
     import shutil
 
     results = tmp_path / PROFILE
@@ -210,11 +374,12 @@ def test_readme_section_is_the_reports_table_between_its_markers(built, tmp_path
     assert main(["readme", "--results", str(results), "--readme", str(readme)]) == 0
     text = readme.read_text()
     assert "stale" not in text and text.startswith("# t\nbefore\n") and text.endswith("after\n")
-    t1 = pd.read_csv(results / "table1.csv").set_index("method")
-    ours = t1.loc["td3_caher"]
+    ours = pd.read_csv(results / "table1.csv").set_index("method").loc["td3_caher"]
     row = next(line for line in text.splitlines() if line.startswith("| Ours"))
-    assert f"{ours['push.best_ema']:.2f} / {ours['push.best_raw']:.2f} ({ours['push.paper_best']:.2f})" in row
-    assert "Do the paper's claims hold" in text and "fig02_" in text
+    assert f"{ours['push.best_ema']:.2f} ({ours['push.paper_best']:.2f})" in row
+    assert "| Do nothing (chance floor) |" in text and "fig02_" in text
+    cl = pd.read_csv(results / "claims.csv")
+    assert all(f"{s}: **{a}**" in text for s, a in zip(cl["statement"], cl["answer"]))
 
 
 def test_readme_without_markers_is_one_line_error(built, tmp_path, capsys):
@@ -225,8 +390,6 @@ def test_readme_without_markers_is_one_line_error(built, tmp_path, capsys):
 
 
 def test_seed_curves_table_lists_each_seed_its_mean_sd_and_first_epoch_over_the_threshold():
-    import pandas as pd
-
     from reports.tables import seed_curves_md
 
     rows = [{"cell": "td3_caher/push/high/n2000/r1:1/l1", "seed": s, "epoch": e, "success": v}
@@ -236,3 +399,10 @@ def test_seed_curves_table_lists_each_seed_its_mean_sd_and_first_epoch_over_the_
     assert "| 1 | 0.40 0.50 0.60 | not reached |" in md
     assert "| mean | 0.30 0.70 0.80 | |" in md
     assert "| sd | 0.14 0.28 0.28 | |" in md  # sample sd of (0.2, 0.4), (0.9, 0.5), (1.0, 0.6)
+
+
+def test_curves_are_bias_corrected_by_default():
+    c = curves(hand_frame({0: [0.0, 1.0, 1.0, 0.5]}), CFG)
+    np.testing.assert_allclose(c.smooth[0], ema_bias_corrected([0.0, 1.0, 1.0, 0.5]))
+    c = curves(hand_frame({0: [0.0, 1.0, 1.0, 0.5]}), StatsConfig(ema="anchored"))
+    np.testing.assert_allclose(c.smooth[0], [0.0, 0.1, 0.19, 0.221])

@@ -1,0 +1,127 @@
+"""reports.stats: the per-seed quantities, the aggregates across seeds, and the coverage of the intervals the
+verdicts are read from, simulated at the seed counts the profiles use (quick and curves: 3, paper: 5)."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from scipy import stats as sps
+
+from reports import stats
+from reports.stats import StatsConfig
+
+CFG = StatsConfig()
+
+# Per-seed spreads as the committed runs have them (reports/results/*/runs.csv): a seed's final success is the
+# mean of `episodes` evaluation episodes (20 per epoch x 3 epochs, or 100 x 3) around the seed's own level, and
+# seeds' levels spread by `sd` around the method's: methods near chance (0.03-0.07), learning (0.7-0.8),
+# and near the top (0.95).
+SPREADS = {
+    "ours vs DDPGfD, quick": ((0.82, 0.06, 60), (0.77, 0.08, 60)),
+    "near chance": ((0.07, 0.03, 60), (0.03, 0.03, 60)),
+    "learned vs chance": ((0.80, 0.07, 60), (0.03, 0.03, 60)),
+    "near the top, curves": ((0.95, 0.02, 300), (0.90, 0.03, 300)),
+    "mid-curve, unequal spreads": ((0.50, 0.15, 60), (0.40, 0.05, 60)),
+}
+
+
+def draw(rng, mean, sd, episodes, size):
+    p = np.clip(mean + sd * rng.standard_normal(size), 0, 1)
+    return rng.binomial(episodes, p) / episodes
+
+
+def population(rng, spread, n):
+    """What the aggregate of ``n`` seeds estimates: the mean, or the 25 %-trimmed mean (IQM) from 5 seeds."""
+    x = draw(rng, *spread, 400_000)
+    return stats.aggregate(x, CFG) if n >= CFG.iqm_from else float(x.mean())
+
+
+@pytest.mark.parametrize("n", [3, 5])
+@pytest.mark.parametrize("case", list(SPREADS))
+def test_difference_interval_covers_at_least_93_percent(n, case):
+    rng = np.random.default_rng(20200101 + n)
+    a, b = SPREADS[case]
+    truth = population(rng, a, n) - population(rng, b, n)
+    reps = 4000
+    xs, ys = draw(rng, *a, (reps, n)), draw(rng, *b, (reps, n))
+    _, lo, hi = stats.difference(xs, ys, CFG)  # one comparison per row
+    coverage = np.mean((lo - 1e-12 <= truth) & (truth <= hi + 1e-12))
+    assert coverage >= 0.93, f"{case}, {n} seeds a side: {coverage:.3f} for a nominal 95 %"
+
+
+def test_difference_is_welch_below_five_seeds_and_yuen_from_five():
+    x, y = np.array([0.8, 0.85, 0.9]), np.array([0.6, 0.7, 0.65])
+    ci = sps.ttest_ind(x, y, equal_var=False).confidence_interval(0.95)
+    assert stats.difference(x, y, CFG) == pytest.approx((x.mean() - y.mean(), ci.low, ci.high))
+    x5, y5 = np.array([0.8, 0.85, 0.9, 0.2, 0.88]), np.array([0.6, 0.7, 0.65, 0.66, 0.1])
+    ci = sps.ttest_ind(x5, y5, equal_var=False, trim=0.25).confidence_interval(0.95)
+    d = sps.trim_mean(x5, 0.25) - sps.trim_mean(y5, 0.25)
+    assert stats.difference(x5, y5, CFG) == pytest.approx((d, ci.low, ci.high))
+    assert stats.difference_method(3, 3, CFG) == "Welch's t" and stats.difference_method(5, 5, CFG) == "Yuen's trimmed t"
+    # two bit-identical groups that never vary (two policies that never move the object): the point itself
+    same = np.array([0.05, 0.05, 0.05])
+    assert stats.difference(same, same, CFG) == (0.0, 0.0, 0.0)
+    # one seed a side: no interval
+    assert np.isnan(stats.difference([0.5], [0.4], CFG)[1])
+
+
+def test_aggregate_is_the_mean_below_five_seeds_and_the_iqm_from_five():
+    three = [0.0, 0.1, 0.9]
+    assert stats.aggregate(three, CFG) == pytest.approx(np.mean(three)) and stats.aggregate_name(3, CFG) == "mean"
+    five = [0.0, 0.1, 0.2, 0.3, 1.0]  # the IQM drops one seed from each end
+    assert stats.aggregate(five, CFG) == pytest.approx(0.2) and stats.aggregate_name(5, CFG) == "IQM"
+
+
+def test_per_seed_quantities_of_a_known_curve():
+    import pandas as pd
+
+    raw = {0: [0.0, 0.2, 0.6, 0.8], 1: [0.1, 0.5, 0.4, 1.0], 2: [0.0, 0.1, 0.2, 0.3]}
+    rows = [{"seed": s, "epoch": e, "success": v, "env_steps": 5000.0 * e, "wall_time_s": 60.0 * e,
+             "seeds_per_process": 1.0, "eval_episodes": 20.0} for s, r in raw.items() for e, v in enumerate(r, 1)]
+    c = stats.curves(pd.DataFrame(rows), StatsConfig(final_window=2))
+    q = stats.per_seed(c, StatsConfig(final_window=2)).set_index("seed")
+    assert list(q["best_raw"]) == [0.8, 1.0, 0.3]
+    assert q["final"].tolist() == pytest.approx([0.7, 0.7, 0.25])
+    assert q["auc"].tolist() == pytest.approx([0.4, 0.5, 0.15])
+    assert q.loc[0, "steps_to"] == 15000 and q.loc[1, "steps_to"] == 10000 and np.isnan(q.loc[2, "steps_to"])
+    assert q.loc[0, "epochs_to"] == 3 and q.loc[1, "minutes_to"] == 2.0
+
+
+def test_ema_forms():
+    # anchored, eq. 20 from S'_1 = S_1: S'_t = 0.9 S'_{t-1} + 0.1 S_t
+    np.testing.assert_allclose(stats.ema([0.0, 1.0, 1.0, 0.5], 0.9), [0.0, 0.1, 0.19, 0.221])
+    # bias-corrected: s_t = 0.9 s_{t-1} + 0.1 x_t from s_0 = 0, divided by 1 - 0.9^t
+    np.testing.assert_allclose(stats.ema_bias_corrected([1.0, 0.0], 0.9), [1.0, 0.09 / 0.19])
+    # no epoch is anchored: a first epoch at 1 then zeros loses its weight as fast as the recursion says
+    bc = stats.ema_bias_corrected([1.0] + [0.0] * 5, 0.9)
+    anchored = stats.ema([1.0] + [0.0] * 5, 0.9)
+    assert anchored[-1] == pytest.approx(0.9 ** 5)  # 59 % of the weight still on epoch 1
+    assert bc[-1] == pytest.approx(0.1 * 0.9 ** 5 / (1 - 0.9 ** 6))  # 11 %
+    with pytest.raises(ValueError, match="bias-corrected"):
+        StatsConfig(ema="zero")
+
+
+def test_anchored_ema_is_the_trainers():
+    from caher.trainer import ema as trainer_ema
+
+    x = [0.0, 0.3, 0.9, 0.4, 1.0]
+    np.testing.assert_allclose(stats.ema(x, 0.9), trainer_ema(x, 0.9))
+
+
+def test_verdicts_need_five_seeds_a_side_and_say_so():
+    assert stats.judge(0.1, 0.3, 0.0, "greater", 3, 3, CFG) == "too few seeds (n = 3)"
+    assert stats.judge(0.1, 0.3, 0.0, "greater", 5, 4, CFG) == "too few seeds (n = 4)"
+    assert stats.judge(0.1, 0.3, 0.0, "greater", 5, 5, CFG) == stats.YES
+    assert stats.judge(-0.3, -0.1, 0.0, "greater", 5, 5, CFG) == stats.NO
+    assert stats.judge(-0.1, 0.1, 0.0, "greater", 5, 5, CFG) == stats.UNSURE
+    assert stats.judge(-0.1, 0.1, 0.2, "within", 5, 5, CFG) == stats.YES
+    assert stats.judge(0.25, 0.4, 0.2, "within", 5, 5, CFG) == stats.NO
+    assert stats.no_runs("make x") != stats.too_few(3)
+
+
+def test_the_statistics_import_neither_torch_nor_mlflow():
+    code = ("import sys, reports.stats, reports.tables, reports.claims, reports.floor, reports.trajectories; "
+            "print(sorted(m for m in ('torch', 'mlflow') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip()
+    assert out == "[]"
