@@ -8,13 +8,12 @@ import time
 from fractions import Fraction
 from pathlib import Path
 
-import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from caher.config import TaskConfig, TrainConfig  # noqa: E402
-from caher.envs import make_env  # noqa: E402
 from caher.hardware import has_bf16_units  # noqa: E402
+from experiments.probe import step_ms  # noqa: E402
 
 CHUNK = TrainConfig().updates_per_cycle  # updates per ``train`` call, as in a training cycle
 # our default update-to-data ratio: a cycle's updates over its env steps
@@ -28,15 +27,7 @@ def default_precisions() -> list[str]:
 
 
 def env_steps_per_s(n: int) -> float:
-    env = make_env("FetchPush-v4")
-    env.reset(seed=0)
-    rng = np.random.default_rng(0)
-    t = time.perf_counter()
-    for i in range(n):
-        _, _, term, trunc, _ = env.step(rng.uniform(-1, 1, 4))
-        if term or trunc:
-            env.reset()
-    return n / (time.perf_counter() - t)
+    return 1e3 / step_ms(n)
 
 
 def ours_epoch(episodes: int, vector_env: str = "auto", precision: str = "fp32", seeds: int = 1) -> dict:

@@ -47,7 +47,8 @@ def _update_ms(n: int, bf16: bool) -> float:
     return 1e3 * times[len(times) // 2]
 
 
-def _step_ms(n: int) -> float:
+def step_ms(n: int) -> float:
+    """Mean ms of a FetchPush-v4 env step under random actions (resets included)."""
     import numpy as np
 
     from caher.envs import make_env
@@ -74,7 +75,7 @@ def probe(precision: str = "fp32", updates: int = 30, steps: int = 300) -> dict:
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
-        return {"update_ms": round(_update_ms(updates, precision == "bf16"), 3), "step_ms": round(_step_ms(steps), 4),
+        return {"update_ms": round(_update_ms(updates, precision == "bf16"), 3), "step_ms": round(step_ms(steps), 4),
                 "cpu": describe()}
     finally:
         torch.set_num_threads(threads)
