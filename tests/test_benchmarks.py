@@ -56,7 +56,7 @@ def test_bench_algos_and_ddpgfd_and_ablation_and_train_curve(tmp_path, demos):
 
 
 def test_bare_sketch_and_seed_spread(tmp_path, demos):
-    out = bench("bare_sketch.py", "epochs=1", f"demo={demos}", "ndemo=4", "upc=2", "neval=2", cwd=tmp_path)
+    out = bench("bare_sketch.py", "epochs=1", f"demo={demos}", "ndemo=4", "upc=2", "neval=10", cwd=tmp_path)
     assert out.strip()
     csv = ROOT / "reports" / "results" / "curves" / "runs.csv"
     if not csv.is_file():
