@@ -9,6 +9,9 @@ demo_cap: 20
 overrides:
   - train.episodes_per_epoch=2
   - train.updates_per_cycle=5
-# Measured seconds per epoch of one run at this profile, one torch thread (for the plan's estimate).
+# Seconds per epoch of one run at this profile, one torch thread, and per process start (imports, env and
+# MLflow set-up, which dominate here): Table 1's 10 runs took 1.2 min two at a time on a 2-core AMD EPYC (AVX2).
+# Not scaled to other machines (a start is mostly imports, not updates or env steps).
 epoch_s: {default: 2}
-start_s: 6
+probe_ref: {cpu: "AMD EPYC, 2 cores, kernels AVX2, bf16 units: none"}
+start_s: 12
