@@ -90,9 +90,16 @@ def describe() -> str:
 
 
 def check_precision(precision: str, device: str) -> None:
-    """Refuse (``ValueError``, one line) bf16 on a CPU device that has no bf16 matrix units. CUDA may run bf16."""
-    if str(getattr(precision, "value", precision)) != "bf16" or str(getattr(device, "value", device)) == "cuda":
+    """Refuse (``ValueError``, one line) bf16 on a CPU device that has no bf16 matrix units. CUDA may run bf16;
+    ``auto`` is CUDA where torch sees a GPU."""
+    device = str(getattr(device, "value", device))
+    if str(getattr(precision, "value", precision)) != "bf16" or device == "cuda":
         return
+    if device == "auto":
+        import torch
+
+        if torch.cuda.is_available():
+            return
     if has_bf16_units():
         return
     cap = isa_capped()

@@ -12,6 +12,8 @@ import shutil
 import time
 from pathlib import Path
 
+from . import hardware
+
 try:
     import fcntl
 except ImportError:  # not on Windows: no schema lock there, the retries remain
@@ -61,12 +63,6 @@ def git_state() -> tuple[str, bool]:
         return "unknown", False
 
 
-
-def describe_cpu() -> str:
-    from .hardware import describe
-
-    return describe()
-
 def run_name(cfg) -> str:
     """A run's MLflow name: its cell key and seed (``td3_caher/push/high/n2000/r1:1/l1/s0``), the same path as
     its run dir under a sweep's ``<runs_dir>/<profile>``, so it is unique in its experiment (``caher-<profile>``)
@@ -93,7 +89,7 @@ def run_tags(cfg, env_id: str | None = None, run_dir: str | Path | None = None) 
         "caher.profile": cfg.sweep.profile,
         "caher.git_commit": commit,
         "caher.git_dirty": str(dirty).lower(),
-        "caher.cpu": describe_cpu(),  # the machine's CPU and kernel set: results are exact only on the same one
+        "caher.cpu": hardware.describe(),  # the machine's CPU and kernel set: results are exact only on the same one
         **({"caher.env_id": env_id} if env_id else {}),
         **({"caher.run_dir": str(run_dir)} if run_dir is not None else {}),
     }

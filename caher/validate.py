@@ -66,12 +66,7 @@ def check_hardware(cfg: Config) -> None:
     """Refuse what this machine would run far slower than asked: bf16 on a CPU that emulates it."""
     from .hardware import check_precision
 
-    device = getattr(cfg.device, "value", cfg.device)
-    if device == "auto":
-        import torch
-
-        device = "cuda" if torch.cuda.is_available() else "cpu"
-    check_precision(cfg.agent.precision, device)
+    check_precision(cfg.agent.precision, cfg.device)
 
 
 def check_tracking(uri: str, timeout: float = 5.0, tries: int = 3) -> None:

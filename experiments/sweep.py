@@ -762,13 +762,8 @@ def check_precision(runs: list[Run], device: str | None) -> None:
     bf16 = [r for r in runs if precision_of(r) == "bf16"]
     if not bf16:
         return
-    dev = device or "cpu"
-    if dev == "auto":
-        import torch
-
-        dev = "cuda" if torch.cuda.is_available() else "cpu"
     try:
-        check("bf16", dev)
+        check("bf16", device or "cpu")
     except ValueError as e:
         raise SweepError(f"{len(bf16)} runs ask for bf16: {e}; in a sweep, precision=fp32") from None
 
