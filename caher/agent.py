@@ -170,9 +170,16 @@ class Agent:
             loss_a.backward()
             self.critic.requires_grad_(True)
             self.actor_opt.step()
-            self.soft_update()
+            if self.cfg.target_update == "delayed":  # Algorithm 1, line 26
+                self.soft_update()
             info["actor_loss"] = loss_a.detach()
         return info
+
+    def end_cycle(self) -> None:
+        """After a cycle's updates: the polyak step of ``agent.target_update=cycle`` (the HER code's
+        ``update_target_net`` after each cycle's batches); nothing for ``delayed``."""
+        if self.cfg.target_update == "cycle":
+            self.soft_update()
 
     @torch.no_grad()
     def soft_update(self) -> None:

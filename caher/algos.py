@@ -65,7 +65,7 @@ class OffPolicy:
 
         c = self.cfg.caher
         return CuriosityPrioritiser(c.density_model, c.n_components, c.max_fit_trajectories, seed=self.cfg.seed,
-                                    covariance=c.covariance, fit_on=None if c.fit_demos else ("agent",))
+                                    covariance=c.covariance, fit_on=None if c.fit_demos else ("agent",), ranking=c.ranking)
 
     def make_replay(self, reward_fn):
         r, c = self.cfg.replay, self.cfg.caher
@@ -121,6 +121,7 @@ class OffPolicy:
                 if k in info:
                     sums[k] = sums.get(k, 0.0) + info[k]
                     counts[k] = counts.get(k, 0) + 1
+        self.agent.end_cycle()
         out = {k: float(v) / counts[k] for k, v in sums.items()}
         out.update(self.replay.stats())
         return out

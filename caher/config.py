@@ -31,6 +31,16 @@ class Precision(str, Enum):
     bf16 = "bf16"
 
 
+class Ranking(str, Enum):
+    joint = "joint"  # one dense ranking over R u D (eq. 9 normalises over all stored trajectories)
+    per_part = "per_part"  # each part (agent R, demos D) ranked on its own (Zhao & Tresp's code has one part)
+
+
+class TargetUpdate(str, Enum):
+    delayed = "delayed"  # polyak step after every delayed actor update (Algorithm 1, line 26; TD3)
+    cycle = "cycle"  # one polyak step after each cycle's updates (the HER code's update_target_net)
+
+
 class Quality(str, Enum):
     high = "high"
     low = "low"
@@ -71,6 +81,10 @@ class CaherConfig:
     # ends). False = Algorithm 1, line 27: fit on the agent buffer R only; demos are still scored
     # by that model and sampled by rank. Until the first refit every trajectory has rank 1 (uniform).
     fit_demos: bool = False
+    # How the ranks of agent (R) and demo (D) trajectories relate: "joint" ranks them in one ranking and
+    # renormalises within each part; "per_part" ranks each part on its own. Either way each part's share of
+    # a batch is fixed by demos.ratio (caher/density.py).
+    ranking: Ranking = Ranking.joint
 
 
 @dataclass
@@ -92,6 +106,10 @@ class AgentConfig:
     gamma: float = 0.98
     batch_size: int = 256
     tau: float = 0.05  # polyak step: target <- tau * online + (1 - tau) * target
+    # When the polyak step is taken: "delayed" after every policy_delay-th critic update (Algorithm 1,
+    # line 26; TD3 uses tau 0.005 there), "cycle" once after each cycle's updates (the HER code: polyak
+    # 0.95, i.e. tau 0.05, once per 40 updates).
+    target_update: TargetUpdate = TargetUpdate.delayed
     policy_delay: int = 2  # TD3: actor and targets updated every `policy_delay` critic updates
     target_noise: float = 0.2  # TD3 target policy smoothing std
     target_noise_clip: float = 0.5

@@ -13,7 +13,9 @@ batch still takes its demo:agent split from ``demos.ratio`` (the paper's 1:1), s
 sampling probabilities are its own trajectories' joint ranks renormalised within the part:
 ``P(i | part) = rank_i / sum_{j in part} rank_j``. The ranks of the other part change only the
 spread within a part (e.g. demos all rarer than every agent trajectory get ranks K_a+1..K and so
-are drawn nearly uniformly among themselves), never the share of the part.
+are drawn nearly uniformly among themselves), never the share of the part. ``caher.ranking=per_part``
+ranks each part on its own instead (:func:`per_part_rank_probabilities`), so the rarest demo and the
+rarest agent trajectory each get their part's top rank whatever the other part holds.
 """
 
 from __future__ import annotations
@@ -64,6 +66,14 @@ def joint_rank_probabilities(log_density: dict[str, np.ndarray]) -> dict[str, np
     return out
 
 
+def per_part_rank_probabilities(log_density: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """Per-part probabilities from one ranking per part (:func:`rank_probabilities` on each part alone)."""
+    return {k: rank_probabilities(v) if len(v) else np.zeros(0) for k, v in log_density.items()}
+
+
+RANKINGS = {"joint": joint_rank_probabilities, "per_part": per_part_rank_probabilities}
+
+
 # Variance floor (m^2) added to every component: (3 mm)^2, far below the spread of trajectories
 # but enough to keep components of coordinates that barely move (an untouched object) well-posed.
 REG_COVAR = 1e-5
@@ -83,11 +93,16 @@ def make_model(kind: str, n_components: int, seed: int, covariance: str = "diag"
 
 class CuriosityPrioritiser:
     """Per-store log densities of stored trajectories and the probabilities derived from them
-    (one joint ranking over every store, renormalised per store: :func:`joint_rank_probabilities`)."""
+    (one joint ranking over every store, renormalised per store: :func:`joint_rank_probabilities`; or one
+    ranking per store with ``ranking="per_part"``)."""
 
     def __init__(self, kind: str = "bayesian", n_components: int = 3, max_fit: int = 2000, seed: int = 0,
-                 covariance: str = "diag", fit_on: tuple[str, ...] | None = None):
+                 covariance: str = "diag", fit_on: tuple[str, ...] | None = None, ranking: str = "joint"):
         make_model(kind, n_components, seed, covariance)  # validate early
+        ranking = getattr(ranking, "value", ranking)
+        if ranking not in RANKINGS:
+            raise ValueError(f"caher.ranking={ranking!r} is unknown: use {' or '.join(RANKINGS)}")
+        self.rank_fn = RANKINGS[ranking]
         self.kind, self.n_components, self.max_fit, self.seed = kind, n_components, max_fit, seed
         self.covariance = covariance
         self.fit_on = fit_on  # store names the model is fitted on (None: all); all are scored
@@ -115,7 +130,7 @@ class CuriosityPrioritiser:
         if which not in self.logp:
             return None
         if not self._probs:
-            self._probs = joint_rank_probabilities({k: v[: self.size[k]] for k, v in self.logp.items()})
+            self._probs = self.rank_fn({k: v[: self.size[k]] for k, v in self.logp.items()})
         return self._probs[which]
 
     def refit(self, stores: dict) -> dict[str, float]:

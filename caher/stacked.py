@@ -257,7 +257,8 @@ class StackedAgent:
             la.sum().backward()
             self.critic.requires_grad_(True)
             self.actor_opt.step()
-            self.soft_update()
+            if c.target_update == "delayed":  # Algorithm 1, line 26 (caher.agent.Agent.update)
+                self.soft_update()
             info["actor_loss"] = la.detach()
         return info
 
@@ -330,6 +331,8 @@ class SeedStack:
                 if k in info:
                     sums[k] = sums.get(k, 0.0) + info[k]
                     counts[k] = counts.get(k, 0) + 1
+        if self.agent.cfg.target_update == "cycle":  # caher.agent.Agent.end_cycle
+            self.agent.soft_update()
         sums = {k: v.cpu() for k, v in sums.items()}
         return [{**{k: float(v[j]) / counts[k] for k, v in sums.items()}, **algo.replay.stats()}
                 for j, algo in enumerate(self.algos)]

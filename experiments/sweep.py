@@ -20,6 +20,7 @@ asks for; ``rerun_changed=true`` reruns it). Cells shared by several experiments
 
 from __future__ import annotations
 
+import functools
 import itertools
 import json
 import os
@@ -97,9 +98,22 @@ def load_yaml(kind: str, name: str) -> dict:
 
 
 # -- the grid ----------------------------------------------------------------------------------
+def search_path() -> list[str]:
+    """A ``defs_dir`` with an ``algo/`` folder adds its presets to the built-in ones (a user's own method,
+    docs/usage.md): Hydra's search path, passed to every compose and every ``caher-train`` of the sweep."""
+    return [f"hydra.searchpath=[file://{HERE}]"] if (HERE / "algo").is_dir() else []
+
+
 def preset_uses_demos(algo: str) -> bool:
-    preset = yaml.safe_load((ROOT / "experiments" / "conf" / "algo" / f"{algo}.yaml").read_text()) or {}
-    return int((preset.get("demos") or {}).get("count", 0)) > 0
+    return _uses_demos(algo, tuple(search_path()))
+
+
+@functools.lru_cache(maxsize=None)
+def _uses_demos(algo: str, search: tuple[str, ...]) -> bool:
+    from experiments.train import compose
+
+    d = compose([*search, f"algo={algo}"]).demos
+    return bool(d.path) or d.count > 0
 
 
 def cell_overrides(exp: dict) -> list[list[str]]:
@@ -111,7 +125,7 @@ def cell_overrides(exp: dict) -> list[list[str]]:
         keys = [k for k in axes if not (k.startswith("demos.") and not preset_uses_demos(algo))]
         for task in exp["tasks"]:
             for values in itertools.product(*(axes[k] for k in keys)):
-                ov = [f"algo={algo}", f"task={task}"] + [f"{k}={_quote(v)}" for k, v in zip(keys, values)]
+                ov = [*search_path(), f"algo={algo}", f"task={task}"] + [f"{k}={_quote(v)}" for k, v in zip(keys, values)]
                 if tuple(ov) not in seen:
                     seen.add(tuple(ov))
                     out.append(ov)

@@ -128,6 +128,46 @@ def test_td3_update_delays_actor_and_targets_and_moves_targets_by_tau():
     assert all(torch.equal(p, q) for p, q in zip(targets2, params(ag.actor_target, ag.critic_target)))
 
 
+@pytest.mark.parametrize("learner", ["td3", "ddpg"])
+def test_cycle_target_update_moves_targets_once_per_cycle_and_changes_nothing_else(learner):
+    """agent.target_update=cycle (the HER code's update_target_net): no polyak step inside the cycle's
+    updates, one step at its end, target <- target + tau * (online - target); the online networks' updates
+    within the cycle are those of the delayed schedule as long as the targets agree (the first
+    policy_delay updates, before the delayed schedule's first target step)."""
+    agents = {m: Agent(AgentConfig(learner=learner, batch_size=8, target_update=m), SPEC, torch.device("cpu"))
+              for m in ("delayed", "cycle")}
+    for a in agents.values():  # the same initial networks and noise generator in both
+        a.load_state_dict(agents["delayed"].state_dict())
+    b = batch_of()
+    cyc = agents["cycle"]
+    targets0 = params(cyc.actor_target, cyc.critic_target)
+    first = {m: a.update(b) for m, a in agents.items()}
+    assert first["delayed"].keys() == first["cycle"].keys()
+    for k in first["delayed"]:
+        assert torch.equal(first["delayed"][k], first["cycle"][k]), k
+    assert all(torch.equal(p, q) for p, q in zip(params(agents["delayed"].actor, agents["delayed"].critic),
+                                                 params(cyc.actor, cyc.critic)))
+    for _ in range(3):
+        cyc.update(b)
+    assert all(torch.equal(p, q) for p, q in zip(targets0, params(cyc.actor_target, cyc.critic_target)))
+    cyc.end_cycle()
+    for t0, o, t in zip(targets0, params(cyc.actor, cyc.critic), params(cyc.actor_target, cyc.critic_target)):
+        torch.testing.assert_close(t, t0 + 0.05 * (o - t0), rtol=1e-6, atol=1e-9)
+    assert any(not torch.equal(t0, t) for t0, t in zip(targets0, params(cyc.actor_target, cyc.critic_target)))
+    dl = agents["delayed"]
+    before = params(dl.actor_target, dl.critic_target)
+    dl.end_cycle()  # nothing for the delayed schedule
+    assert all(torch.equal(p, q) for p, q in zip(before, params(dl.actor_target, dl.critic_target)))
+
+
+def test_an_unknown_target_update_fails_fast():
+    from experiments.train import compose
+
+    with pytest.raises(Exception, match="agent.target_update=sometimes") as e:
+        compose(["algo=td3_caher", "agent.target_update=sometimes"])
+    assert "delayed" in str(e.value.__cause__) and "cycle" in str(e.value.__cause__)
+
+
 def test_ddpg_moves_its_targets_after_every_update():
     ag = Agent(AgentConfig(learner="ddpg", tau=0.05), SPEC, torch.device("cpu"))
     t0 = params(ag.actor_target, ag.critic_target)

@@ -5,7 +5,8 @@ import torch
 from caher import checkpoint
 from caher.algos import OffPolicy
 from caher.buffers import EpisodeStore
-from caher.density import (CuriosityPrioritiser, complementary_ranks, joint_rank_probabilities, rank_probabilities,
+from caher.density import (CuriosityPrioritiser, complementary_ranks, joint_rank_probabilities, per_part_rank_probabilities,
+                           rank_probabilities,
                            trajectory_features)
 from caher.envs import EnvSpec
 
@@ -232,3 +233,31 @@ def test_curiosity_state_survives_a_checkpoint_and_the_run_goes_on_identically(t
     a.end_epoch()
     b.end_epoch()
     np.testing.assert_array_equal(b.prioritiser.logp["agent"], a.prioritiser.logp["agent"])
+
+
+def test_per_part_ranking_ranks_each_part_alone_and_changes_nothing_else():
+    """caher.ranking=per_part: each part's probabilities are its own dense ranks (the joint ranking would
+    give the agent part [3, 4, 2] / 9 on these densities); the densities, the refit and the demo:agent
+    split of a batch are the same under both rankings."""
+    logp = {"agent": np.array([-1.0, -5.0, 2.0]), "demo": np.array([-5.0, -9.0, 2.0, 7.0])}
+    p = per_part_rank_probabilities(logp)
+    np.testing.assert_allclose(p["agent"], np.array([2, 3, 1]) / 6)
+    np.testing.assert_allclose(p["demo"], np.array([3, 4, 2, 1]) / 10)
+    assert not np.allclose(p["agent"], joint_rank_probabilities(logp)["agent"])
+    demos = episodes(30, seed=3, outlier=4)
+    algos = {r: curious(f"caher.ranking={r}", "demos.ratio='1:1'", demos=demos) for r in ("joint", "per_part")}
+    for a in algos.values():
+        a.observe(episodes(60, seed=0, outlier=7))
+        assert a.end_epoch()
+    j, pp = algos["joint"].prioritiser, algos["per_part"].prioritiser
+    for part in ("agent", "demo"):
+        np.testing.assert_array_equal(j.logp[part], pp.logp[part])  # the same fit, the same densities
+        np.testing.assert_allclose(pp.probs(part), rank_probabilities(pp.logp[part][: pp.size[part]]))
+    assert not np.allclose(j.probs("demo"), pp.probs("demo"))
+    batches = {r: a.replay.sample(64, np.random.default_rng(1)) for r, a in algos.items()}
+    assert batches["joint"]["is_demo"].sum() == batches["per_part"]["is_demo"].sum() == 32  # ratio 1:1 in both
+
+
+def test_an_unknown_ranking_fails_in_one_line():
+    with pytest.raises(ValueError, match="caher.ranking='both' is unknown: use joint or per_part"):
+        CuriosityPrioritiser(ranking="both")

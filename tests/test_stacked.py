@@ -86,8 +86,9 @@ def assert_tensor_close(a: torch.Tensor, b: torch.Tensor, atol: float, what) -> 
 
 
 @pytest.mark.kernels
-@pytest.mark.parametrize("algo", ["td3_caher", "td3_caher_bc", "ddpg_her"])
-def test_a_seed_of_a_k_seed_job_equals_that_seed_run_alone_at_fp32(tmp_path, demos, monkeypatch, algo):
+@pytest.mark.parametrize("algo,switches", [("td3_caher", ()), ("td3_caher_bc", ()), ("ddpg_her", ()),
+                                           ("td3_caher", ("agent.target_update=cycle", "caher.ranking=per_part"))])
+def test_a_seed_of_a_k_seed_job_equals_that_seed_run_alone_at_fp32(tmp_path, demos, monkeypatch, algo, switches):
     """Each seed's curve, checkpointed networks and Adam moments in a K=2 job (seeds 3, 4) are those of the seed
     run alone, to the kernels' rounding (STACKED_RTOL): Adam and polyak are elementwise, and each seed draws its
     batches, smoothing noise, env and exploration seeds from its own generators, so only the matmul kernels may
@@ -95,11 +96,11 @@ def test_a_seed_of_a_k_seed_job_equals_that_seed_run_alone_at_fp32(tmp_path, dem
     monkeypatch.chdir(tmp_path)
     # 3 eval episodes per seed: the job's 6 go through its 4 envs in two chunks
     job = run_job(tmp_path, demos, tmp_path / "job", "seed=3", "train.seeds_per_process=2", "train.vector_env=inline",
-                  "train.eval_episodes=3", algo=algo)
+                  "train.eval_episodes=3", *switches, algo=algo)
     assert job.envs.n == 4
     for j, seed in enumerate((3, 4)):
         alone = run_alone(tmp_path, demos, tmp_path / f"alone{seed}", seed, "train.vector_env=inline",
-                          "train.eval_episodes=3", algo=algo)
+                          "train.eval_episodes=3", *switches, algo=algo)
         got = curves([h[j] for h in job.history])
         assert_curves_close(got, curves(alone.history), seed)
         assert got[-1]["train/critic_loss"] > 0 and len(got) == 2

@@ -1,0 +1,10 @@
+# Which of td3_caher's preset choices stalls it on PickAndPlace: today's preset, each suspect switched
+# alone, and the earlier presets' combination (docs/presets.md, "Settled by experiment"). Run with
+#   caher-sweep screen defs_dir=experiments/presets_screen profile=screen jobs=2
+reproduces: preset screening (not a figure of the paper)
+methods: [td3_caher, td3_caher_per_part, td3_caher_eps03, td3_caher_target_cycle, td3_caher_tau_td3, td3_caher_earlier]
+tasks: [pick_and_place]
+axes:
+  demos.quality: [high]
+  demos.count: [2000]
+  demos.ratio: ["1:1"]
