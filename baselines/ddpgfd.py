@@ -75,7 +75,7 @@ import numpy as np
 import torch
 
 from caher.agent import Agent, smoothed_target_action, td_target
-from caher.algos import OffPolicy
+from caher.algos import OffPolicy, register
 from caher.buffers import EpisodeStore, Replay, gather_transitions
 from caher.her import hindsight_rewards
 
@@ -414,6 +414,7 @@ def total_updates(cfg) -> int:
     return max(1, t.epochs * -(-t.episodes_per_epoch // n_envs) * t.updates_per_cycle)
 
 
+@register("ddpgfd")
 class DDPGfD(OffPolicy):
     """``OffPolicy`` with :class:`NStepAgent`, :class:`PrioritisedReplay` and actor L2."""
 

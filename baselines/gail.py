@@ -84,7 +84,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from caher.algos import check_learner
+from caher.algos import check_learner, register
 from caher.envs import EnvSpec
 from caher.networks import MLP, Actor
 from caher.normalizer import Normalizer, network_input
@@ -192,6 +192,7 @@ class PPOAgent:
         return policy_state(self.actor, self.o_norm, self.g_norm, self.cfg, self.spec)
 
 
+@register("gail")
 class GAIL:
     """GAIL with PPO behind the trainer's ``act/observe/train/end_epoch`` interface."""
 

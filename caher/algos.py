@@ -149,23 +149,46 @@ class OffPolicy:
         return self.agent.policy_state()
 
 
-# The one switch from ``impl`` to the class that runs it; each class says which ``agent.learner``
-# values it implements (its ``learners``), and :func:`check_learner` refuses any other.
-IMPLS = {
-    "core": "caher.algos:OffPolicy",
-    "ddpgfd": "baselines.ddpgfd:DDPGfD",
-    "gail": "baselines.gail:GAIL",
-}
+# The registry: ``impl`` name -> the class that runs it. Classes join with ``@register(name)`` where they are
+# defined (the core's OffPolicy below; baselines/ddpgfd.py and baselines/gail.py, imported by the app,
+# experiments/train.py; a user's module named in ``plugins``, docs/usage.md). Each class says which
+# ``agent.learner`` values it implements (its ``learners``), and :func:`check_learner` refuses any other.
+IMPLS: dict[str, type] = {}
+
+
+def register(name: str):
+    """Class decorator: ``impl=name`` runs this class (``__init__(cfg, spec, reward_fn, device, demos)`` and
+    the interface of :class:`OffPolicy`'s module doc)."""
+    def join(cls):
+        if IMPLS.get(name, cls) is not cls:
+            raise ValueError(f"impl={name!r} is registered twice ({IMPLS[name].__module__}, {cls.__module__}): "
+                             "give your class another name")
+        IMPLS[name] = cls
+        return cls
+    return join
+
+
+register("core")(OffPolicy)
+
+
+def load_plugins(modules) -> None:
+    """Import the modules named in ``plugins`` (their classes join the registry as they are imported)."""
+    import importlib
+
+    for m in modules or ():
+        try:
+            importlib.import_module(m)
+        except ImportError as e:
+            raise ValueError(f"plugins: cannot import {m!r} ({e}): put its folder on PYTHONPATH (caher-sweep's "
+                             "defs_dir is) or fix the name") from None
 
 
 def impl_class(name: str):
     """The class of ``impl=name``; ``ValueError`` naming the valid ones for an unknown name."""
     if name not in IMPLS:
-        raise ValueError(f"impl={name!r} is unknown: use one of {', '.join(IMPLS)}")
-    import importlib
-
-    mod, cls = IMPLS[name].split(":")
-    return getattr(importlib.import_module(mod), cls)
+        raise ValueError(f"impl={name!r} is unknown: use one of {', '.join(IMPLS)}, or name the module whose class "
+                         f"joins with @caher.algos.register({name!r}) in plugins=[...]")
+    return IMPLS[name]
 
 
 def check_learner(cfg: Config, learners: tuple[str, ...]) -> None:
@@ -179,6 +202,7 @@ def check_learner(cfg: Config, learners: tuple[str, ...]) -> None:
 
 
 def build(cfg: Config, spec: EnvSpec, reward_fn, device: torch.device, demos: dict | None = None):
+    load_plugins(cfg.plugins)
     cls = impl_class(cfg.impl)
     check_learner(cfg, cls.learners)
     return cls(cfg, spec, reward_fn, device, demos)

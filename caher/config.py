@@ -189,9 +189,12 @@ class SweepInfo:
 @dataclass
 class Config:
     algo: str = MISSING  # name of the preset in experiments/conf/algo
-    # Implementation: core | ddpgfd | gail (caher/algos.py:IMPLS); core and ddpgfd run agent.learner td3 or
+    # Implementation: core | ddpgfd | gail | one of your own (the registry caher.algos.IMPLS); core and ddpgfd run agent.learner td3 or
     # ddpg, gail runs ppo; any other pair fails at start (caher.algos.check_learner).
     impl: str = "core"
+    # Modules imported before the algorithm is built: a class of your own joins the registry there with
+    # @caher.algos.register("name") and runs with impl=name (docs/usage.md, "Your own method").
+    plugins: list[str] = field(default_factory=list)
     task: TaskConfig = field(default_factory=TaskConfig)
     seed: int = 0
     device: Device = Device.auto

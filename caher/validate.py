@@ -21,7 +21,7 @@ from pathlib import Path
 from urllib.parse import urlsplit
 
 from .buffers import parse_ratio
-from .config import Config, Learner
+from .config import Config
 from .tracking import redact
 
 
@@ -56,10 +56,10 @@ def validate(cfg: Config) -> None:
     if a.policy_delay < 1:
         raise ValueError(f"agent.policy_delay={a.policy_delay} must be at least 1: use 1 (actor updated with every "
                          "critic update) or TD3's 2")
-    learner = Learner(a.learner)
-    if learner == Learner.ppo and cfg.impl != "gail":
-        raise ValueError(f"agent.learner=ppo is only implemented by impl=gail (got impl={cfg.impl}): use algo=gail, "
-                         "or agent.learner=td3 or ddpg with this algo")
+    from .algos import check_learner, impl_class, load_plugins
+
+    load_plugins(cfg.plugins)
+    check_learner(cfg, impl_class(cfg.impl).learners)
 
 
 def check_hardware(cfg: Config) -> None:

@@ -36,7 +36,7 @@ import yaml
 from omegaconf import OmegaConf
 
 BUILTIN = Path(__file__).parent / "sweeps"
-HERE = BUILTIN  # where experiments and profiles/ are read from (option defs_dir)
+HERE = BUILTIN  # option defs_dir: read before the built-in experiments and profiles/ (see _folders)
 ROOT = Path(__file__).resolve().parents[1]
 LAUNCHERS = ("local", "slurm", "submitit_local")
 # Keys whose value may differ between the saved and the wanted config of the same run without it
@@ -63,8 +63,9 @@ HELP = {
                          "<runs_dir>/<profile>/_logs"),
     "data_dir": ("data", "demonstration sets, built here first if missing (default: $CAHER_DATA, else data)"),
     "tracking_uri": ("sqlite:///mlruns.db", "the MLflow store; runs go to its experiment caher-<profile>"),
-    "defs_dir": ("DIR", "read experiments (<name>.yaml) and profiles (profiles/<name>.yaml) from DIR instead of "
-                        "the built-in experiments/sweeps"),
+    "defs_dir": ("DIR", "experiments (<name>.yaml), profiles (profiles/<name>.yaml), algo presets (algo/<name>.yaml) "
+                        "and Python modules of your own, beside the built-in ones (a file of DIR replaces the built-in "
+                        "one of its name; docs/usage.md, \"Your own method\")"),
     "only": ("ALGO,...", "only these methods of the experiment, e.g. only=td3_caher,ddpgfd"),
     "seeds_per_job": ("K", "a cell's seeds K at a time in one process (impl=core methods; docs/stacked.md); "
                            "default: the profile's, or every seed with device=cuda"),
@@ -83,18 +84,26 @@ class SweepError(Exception):
     """Bad input: printed as one line, exit code 2."""
 
 
+def _folders(kind: str) -> list[Path]:
+    """Where experiments (or profiles) are read from: a ``defs_dir`` first, then the built-in ones, so that a
+    file of the defs_dir replaces the built-in one of its name and adds to the rest."""
+    return [d / "profiles" if kind == "profile" else d for d in dict.fromkeys((HERE, BUILTIN))]
+
+
 def names(kind: str) -> list[str]:
-    folder = HERE / "profiles" if kind == "profile" else HERE
-    return sorted(p.stem for p in folder.glob("*.yaml"))
+    return sorted({p.stem for folder in _folders(kind) for p in folder.glob("*.yaml")})
 
 
-def load_yaml(kind: str, name: str) -> dict:
+def yaml_path(kind: str, name: str) -> Path:
     valid = names(kind)
     if name not in valid:
         extra = ", all" if kind == "experiment" else ""
         raise SweepError(f"unknown {kind} {name!r}: use one of {', '.join(valid)}{extra}")
-    folder = HERE / "profiles" if kind == "profile" else HERE
-    return yaml.safe_load((folder / f"{name}.yaml").read_text())
+    return next(f / f"{name}.yaml" for f in _folders(kind) if (f / f"{name}.yaml").is_file())
+
+
+def load_yaml(kind: str, name: str) -> dict:
+    return yaml.safe_load(yaml_path(kind, name).read_text())
 
 
 # -- the grid ----------------------------------------------------------------------------------
@@ -684,7 +693,7 @@ def _plural(n: int, word: str) -> str:
 
 def usage() -> str:
     """``caher-sweep --help``: the command line, every experiment and profile with what it is, every option."""
-    exps = [(e, _first_comment(HERE / f"{e}.yaml")) for e in names("experiment")]
+    exps = [(e, _first_comment(yaml_path("experiment", e))) for e in names("experiment")]
     exps.append(("all", "every experiment above; the cells they share run once"))
     profs = []
     for name in names("profile"):
@@ -706,7 +715,7 @@ def usage() -> str:
             out.append(first + f"\n{' ' * (width + 2)}".join(text))
         return "\n".join(out)
 
-    where = "" if HERE == BUILTIN else f" in {HERE}"
+    where = "" if HERE == BUILTIN else f" (built-in and {HERE})"
     return f"""usage: caher-sweep EXPERIMENT[,EXPERIMENT...]|all [key=value ...]
 
 The paper's experiments as resumable grids of caher-train runs. It prints its plan (runs, what is finished,
@@ -756,7 +765,11 @@ def parse(argv: list[str]) -> tuple[list[str], dict[str, str]]:
     global HERE
     HERE = Path(os.path.abspath(Path(opts["defs_dir"]).expanduser())) if opts["defs_dir"] else BUILTIN
     if not HERE.is_dir():
-        raise SweepError(f"defs_dir={HERE} is not a directory: point it to a folder of experiment YAMLs (with profiles/)")
+        raise SweepError(f"defs_dir={HERE} is not a directory: point it to a folder of your experiment, profile "
+                         "(profiles/) and algo preset (algo/) YAMLs")
+    if opts["defs_dir"]:  # its Python modules (a class of your own, named in plugins=[...]) import here and in every run
+        sys.path.insert(0, str(HERE))
+        os.environ["PYTHONPATH"] = os.pathsep.join(p for p in (str(HERE), os.environ.get("PYTHONPATH", "")) if p)
     exp = argv[0]
     experiments = names("experiment") if exp == "all" else exp.split(",")
     for e in experiments:

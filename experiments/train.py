@@ -19,6 +19,8 @@ import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
+import baselines.ddpgfd  # noqa: F401  (impl=ddpgfd joins the registry, caher.algos.IMPLS)
+import baselines.gail  # noqa: F401  (impl=gail)
 from caher.config import Config, register
 
 log = logging.getLogger("caher")
@@ -74,6 +76,7 @@ def anchor_paths(cfg: DictConfig) -> None:
     """A new run's store and demo paths made absolute before its config is saved, so that ``resume=`` from any
     folder finds the same MLflow store (a relative ``sqlite:///mlruns.db`` is read from the working directory)
     and the same demo files (a relative ``demos.data_dir`` would build the set again elsewhere)."""
+    from caher.demos.minari_io import names_minari
     from caher.tracking import sqlite_path
 
     db = sqlite_path(cfg.mlflow.tracking_uri)
@@ -81,6 +84,8 @@ def anchor_paths(cfg: DictConfig) -> None:
         cfg.mlflow.tracking_uri = f"sqlite:///{db.resolve()}"
     for key in ("demos.data_dir", "demos.path"):
         v = OmegaConf.select(cfg, key)
+        if key == "demos.path" and v and names_minari(v) and not Path(v).exists():
+            continue  # a Minari dataset id, looked up in Minari's root, not a path (caher/demos/minari_io.py)
         if v and not Path(v).is_absolute():
             OmegaConf.update(cfg, key, str(Path(v).resolve()), merge=False)
 

@@ -473,3 +473,26 @@ def seed_curves_md(df: pd.DataFrame, threshold: float = 0.9) -> str:
             out.append("| sd | " + " ".join(f"{sd[e]:.2f}" for e in epochs) + " | |")
         out.append("")
     return "\n".join(out)
+
+
+def epochs_table_md(df: pd.DataFrame, at: list[int], cfg, window: int = 1) -> str:
+    """Success at the given epochs, one row per cell: the aggregate over the cell's seeds (the mean below
+    ``cfg.iqm_from`` seeds, the IQM from it up) and its ``cfg.ci`` interval (reports.stats.interval), of each
+    seed's raw eval success averaged over the ``window`` epochs ending at the epoch; n = seeds that reached it."""
+    from .stats import interval
+
+    head = "| cell | " + " | ".join(f"epoch {e}" if window == 1 else f"epochs {e - window + 1}-{e}" for e in at) + " |"
+    out = [head, "|---|" + "---|" * len(at)]
+    for cell, rows in df.sort_values(["cell", "seed", "epoch"]).groupby("cell", sort=True):
+        wide = rows.pivot_table(index="seed", columns="epoch", values="success", aggfunc="first")
+        cols = []
+        for e in at:
+            span = [c for c in wide.columns if e - window < c <= e]
+            x = wide[span].mean(axis=1)[wide[span].notna().all(axis=1)] if len(span) == window else pd.Series([], dtype=float)
+            if x.empty:
+                cols.append("-")
+                continue
+            p, lo, hi = interval(x.to_numpy(), cfg)
+            cols.append(f"{p:.2f} [{lo:.2f}, {hi:.2f}] (n={len(x)})" if np.isfinite(lo) else f"{p:.2f} (n={len(x)})")
+        out.append(f"| `{cell}` | " + " | ".join(cols) + " |")
+    return "\n".join(out)

@@ -5,6 +5,9 @@ import pytest
 
 os.environ.setdefault("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "false")
 
+import baselines.ddpgfd  # noqa: E402,F401  impl=ddpgfd and impl=gail join caher.algos' registry, as in caher-train
+import baselines.gail  # noqa: E402,F401
+
 
 @pytest.fixture(scope="session")
 def push_env():

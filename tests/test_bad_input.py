@@ -44,7 +44,7 @@ BAD = [
     ("replay.relabel_prob=1.2", "replay.relabel_prob=1.2 is outside [0, 1]"),
     ("replay.relabel_prob=-0.1", "replay.relabel_prob=-0.1 is outside [0, 1]"),
     ("agent.policy_delay=0", "agent.policy_delay=0 must be at least 1"),
-    ("agent.learner=ppo", "only implemented by impl=gail"),
+    ("agent.learner=ppo", "impl=core does not run agent.learner=ppo"),
 ]
 
 

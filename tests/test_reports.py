@@ -406,3 +406,22 @@ def test_curves_are_bias_corrected_by_default():
     np.testing.assert_allclose(c.smooth[0], ema_bias_corrected([0.0, 1.0, 1.0, 0.5]))
     c = curves(hand_frame({0: [0.0, 1.0, 1.0, 0.5]}), StatsConfig(ema="anchored"))
     np.testing.assert_allclose(c.smooth[0], [0.0, 0.1, 0.19, 0.221])
+
+
+def test_epochs_table_gives_each_cells_success_at_the_epochs_with_a_t_interval_over_seeds():
+    from scipy import stats as st
+
+    from reports.stats import StatsConfig
+    from reports.tables import epochs_table_md
+
+    rows = [{"cell": "a/push", "seed": s, "epoch": e, "success": v}
+            for s, curve in enumerate(([0.2, 0.4, 0.6], [0.3, 0.5, 0.9], [0.1, 0.6, 0.6])) for e, v in enumerate(curve, 1)]
+    rows += [{"cell": "b/push", "seed": 0, "epoch": 1, "success": 0.5}]
+    md = epochs_table_md(pd.DataFrame(rows), [1, 3], StatsConfig()).splitlines()
+    assert md[0] == "| cell | epoch 1 | epoch 3 |"
+    lo1, hi1 = st.ttest_1samp([0.2, 0.3, 0.1], 0).confidence_interval(0.95)
+    lo3, hi3 = st.ttest_1samp([0.6, 0.9, 0.6], 0).confidence_interval(0.95)
+    assert md[2] == f"| `a/push` | 0.20 [{lo1:.2f}, {hi1:.2f}] (n=3) | 0.70 [{lo3:.2f}, {hi3:.2f}] (n=3) |"
+    assert md[3] == "| `b/push` | 0.50 (n=1) | - |"  # one seed: no interval; epoch 3 not reached
+    windowed = epochs_table_md(pd.DataFrame(rows), [3], StatsConfig(), window=2).splitlines()
+    assert windowed[0] == "| cell | epochs 2-3 |" and windowed[2].startswith("| `a/push` | 0.60 [")  # (0.5+0.7+0.6)/3
