@@ -134,7 +134,7 @@ class DemoConfig:
     quality: Quality = Quality.high
     ratio: str = "1:1"  # demo:agent transitions per batch
     relabel: bool = True  # HER relabels demo transitions too (when replay.her is on)
-    path: Optional[str] = None  # explicit dataset file; must exist
+    path: Optional[str] = None  # a demo file (.npz, must exist) or a Minari dataset (id or folder; caher/demos/minari_io.py)
     data_dir: str = "${oc.env:CAHER_DATA,data}"  # cache for standard sets
 
 

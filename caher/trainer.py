@@ -112,20 +112,26 @@ def load_demos(cfg: Config, spec: EnvSpec) -> tuple[dict | None, dict]:
     if not d.path and d.count <= 0:
         return None, {}
     from . import demos as demo_lib
+    from .demos import minari_io
 
-    if d.path:
-        path = Path(d.path)
-        if not path.exists():
-            raise FileNotFoundError(f"demos.path={d.path} does not exist: build it with `caher-demos ... out={d.path}` or drop demos.path to use a standard set")
+    if d.path and minari_io.names_minari(d.path):  # a Minari dataset id or folder (caher/demos/minari_io.py)
+        eps, meta = minari_io.load(d.path, env_spec=spec)
+        path, sha = meta["minari_path"], minari_io.dataset_hash(d.path)
     else:
-        path = demo_lib.ensure_standard(d.data_dir, cfg.task.name, getattr(d.quality, "value", d.quality), d.count, env_spec=spec, log=log.info)
-    eps, meta = demo_lib.load(path, env_spec=spec)
+        if d.path:
+            path = Path(d.path)
+            if not path.exists():
+                raise FileNotFoundError(f"demos.path={d.path} does not exist: build it with `caher-demos ... out={d.path}` or drop demos.path to use a standard set")
+        else:
+            path = demo_lib.ensure_standard(d.data_dir, cfg.task.name, getattr(d.quality, "value", d.quality), d.count, env_spec=spec, log=log.info)
+        eps, meta = demo_lib.load(path, env_spec=spec)
+        sha = demo_lib.dataset_hash(path)
     n = eps["action"].shape[0]
     if d.path and 0 < d.count < n:
         eps = demo_lib.subset(eps, d.count)
     ident = {
         "demos.file": str(path),
-        "demos.sha256": demo_lib.dataset_hash(path),
+        "demos.sha256": sha,
         "demos.success_rate": float(np.mean(eps["success"])),
         "demos.n_episodes": int(eps["action"].shape[0]),
         "demos.file_success_rate": meta.get("success_rate"),

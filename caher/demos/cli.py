@@ -7,6 +7,14 @@ Usage (``key=value`` arguments)::
     caher-demos standard data_dir=data            # all standard sets (see caher.demos.dataset)
     caher-demos standard data_dir=data counts=2000,200,20 tasks=push
     caher-demos info path=data/demos/push-high-2000-seed0.npz
+    caher-demos export-minari task=push quality=high count=2000    # a standard set as a Minari dataset
+    caher-demos export-minari path=data/demos/my.npz id=caher/fetch-push-mine-v0 root=data/minari
+
+``export-minari`` writes a demo set (the standard set of ``task``/``quality``/``count``, built first
+if missing, or the ``.npz`` file ``path``) as the Minari dataset ``id`` (default
+``caher/fetch-{task}-{quality}-{count}-v0``) in Minari's dataset root: ``root``, else
+``$MINARI_DATASETS_PATH``, else ``~/.minari/datasets``. Train on it with ``demos.path=<id>`` (or the
+dataset's folder). Needs ``minari``.
 
 Common options: ``n_envs`` (envs stepped in lock step, default 10), ``workers`` (processes,
 default 1), ``progress`` (true/false, default true).
@@ -39,7 +47,18 @@ STD_KEYS = {
     "progress": "true",
 }
 INFO_KEYS = {"path": None}
-COMMANDS = {None: GEN_KEYS, "standard": STD_KEYS, "info": INFO_KEYS}
+EXPORT_KEYS = {  # task/quality/count default to push/high/2000 unless path is given
+    "task": None,
+    "quality": None,
+    "count": None,
+    "path": None,
+    "data_dir": None,
+    "id": None,
+    "root": None,
+    "workers": "1",
+    "progress": "true",
+}
+COMMANDS = {None: GEN_KEYS, "standard": STD_KEYS, "info": INFO_KEYS, "export-minari": EXPORT_KEYS}
 
 
 class UsageError(Exception):
@@ -52,8 +71,8 @@ def parse(argv: list[str]) -> tuple[str | None, dict[str, str]]:
     if argv and "=" not in argv[0]:
         cmd = argv[0]
         if cmd not in COMMANDS:
-            raise UsageError(f"unknown command {cmd!r}: use `caher-demos key=value ...`, `caher-demos standard ...` "
-                             f"or `caher-demos info path=...`")
+            raise UsageError(f"unknown command {cmd!r}: use `caher-demos key=value ...`, `caher-demos standard ...`, "
+                             f"`caher-demos info path=...` or `caher-demos export-minari ...`")
         argv = argv[1:]
     keys = COMMANDS[cmd]
     opts: dict[str, str] = {}
@@ -146,6 +165,33 @@ def _info(opts: dict) -> None:
     print(json.dumps(meta, indent=2, sort_keys=True))
 
 
+def _export_minari(opts: dict) -> None:
+    from caher.demos import minari_io
+    from caher.demos.dataset import STANDARD_COUNTS, ensure_standard, load
+
+    given = [k for k in ("task", "quality", "count") if k in opts]
+    if "path" in opts and given:
+        raise UsageError(f"give either path=<file.npz> or task/quality/count of a standard set, not both "
+                         f"(drop {', '.join(given)})")
+    if "path" in opts:
+        src = opts["path"]
+    else:
+        opts = {"task": "push", "quality": "high", "count": "2000", **opts}
+        count = _int(opts, "count")
+        if count not in STANDARD_COUNTS:
+            raise UsageError(f"count={count} is not a standard set: use count={'|'.join(map(str, STANDARD_COUNTS))} "
+                             f"or path=<file.npz>")
+        src = ensure_standard(opts["data_dir"], opts["task"], opts["quality"], count, log=print,
+                              workers=_int(opts, "workers"), progress=_bool(opts, "progress"))
+    t0 = time.perf_counter()
+    eps, meta = load(src)
+    dataset_id, folder = minari_io.export(eps, meta, dataset_id=opts.get("id"), root=opts.get("root"), source=src)
+    use = dataset_id if "root" not in opts else folder
+    print(f"wrote Minari dataset {dataset_id} to {folder}: {len(eps['seed'])} episodes of {meta['env_id']} from "
+          f"{src}, success rate {float(eps['success'].mean()):.4f}, {time.perf_counter() - t0:.1f} s; "
+          f"train on it with demos.path={use}")
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if any(a in ("-h", "--help", "help") for a in argv):
@@ -155,7 +201,7 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         cmd, opts = parse(argv)
-        {None: _generate, "standard": _standard, "info": _info}[cmd](opts)
+        {None: _generate, "standard": _standard, "info": _info, "export-minari": _export_minari}[cmd](opts)
     except (UsageError, DemoDataError, ValueError) as e:
         print(f"caher-demos: error: {e}", file=sys.stderr)
         return 2

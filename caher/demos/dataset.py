@@ -41,9 +41,9 @@ expert or env version, a set would differ: `metadata.versions` records what made
 
 ### Why `.npz` and not Minari
 
-Minari 0.5.4 could store these episodes (hdf5), but it needs its own
-dataset root and dataset ids plus h5py; an `.npz` is a single file that loads with numpy alone
-and can be checked byte for byte.
+Minari needs its own dataset root and dataset ids plus h5py; an `.npz` is a single file that
+loads with numpy alone and can be checked byte for byte. `caher-demos export-minari` writes a set
+as a Minari dataset, and `demos.path` can name one (`caher.demos.minari_io`).
 """
 
 from __future__ import annotations
