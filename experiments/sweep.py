@@ -11,7 +11,7 @@ Usage (``key=value`` options after the experiment)::
 
 An experiment (``experiments/sweeps/<name>.yaml``) is data: the methods, the tasks and the grid axes
 (override keys and their values). A profile (``experiments/sweeps/profiles/<name>.yaml``) holds the
-seeds, epochs and eval episodes. Each run is keyed by its cell (``caher.tracking.cell_key`` of its
+seeds, epochs and eval episodes. Each run is keyed by its cell (``caher.identity.cell_key`` of its
 composed config) and seed; its run dir follows from the key (``<runs_dir>/<profile>/<cell>/s<seed>``),
 so a rerun finds it and skips it (finished), resumes it from its checkpoint into the same MLflow
 run (cut off), restarts it (failed), or reports it (finished with a config the grid no longer
@@ -35,18 +35,16 @@ from pathlib import Path
 import yaml
 from omegaconf import OmegaConf
 
+from caher.identity import (CONFIG_FILE, DEFAULT_TRACKING_URI, JOB_FILE, RUN_FILES, STATUS_FILE, VOLATILE,  # noqa: F401
+                            comparable, resumable)
+
 BUILTIN = Path(__file__).parent / "sweeps"
 HERE = BUILTIN  # option defs_dir: read before the built-in experiments and profiles/ (see _folders)
 ROOT = Path(__file__).resolve().parents[1]
 LAUNCHERS = ("local", "slurm", "submitit_local")
-# Keys whose value may differ between the saved and the wanted config of the same run without it
-# being another run: where it runs, how it is logged, and how far it goes (train.epochs: a run with
-# fewer epochs than the profile asks is resumed to reach them; train.seeds_per_process: a seed stacked with
-# others gives its curve alone, bit for bit at fp32, docs/stacked.md).
-VOLATILE = ("run_dir", "resume", "device", "mlflow", "sweep", "train.progress", "train.torch_threads",
-            "train.vector_env", "train.epochs", "train.seeds_per_process", "demos.data_dir", "demos.path")
+# What makes two configs the same run (VOLATILE, comparable) and a run dir's files: caher.identity.
 OPTIONS = {"profile": "quick", "defs_dir": None, "jobs": "0", "launcher": "local", "runs_dir": "runs", "data_dir": None,
-           "tracking_uri": "sqlite:///mlruns.db", "rerun_changed": "false", "dry_run": "false",
+           "tracking_uri": DEFAULT_TRACKING_URI, "rerun_changed": "false", "dry_run": "false",
            "slurm_partition": None, "slurm_time_min": "720",
            "only": None, "seeds_per_job": None, "device": None, "precision": None,
            "probe": "true"}
@@ -62,7 +60,7 @@ HELP = {
     "runs_dir": ("runs", "run dirs: <runs_dir>/<profile>/<cell>/s<seed>, the sweep's logs in "
                          "<runs_dir>/<profile>/_logs"),
     "data_dir": ("data", "demonstration sets, built here first if missing (default: $CAHER_DATA, else data)"),
-    "tracking_uri": ("sqlite:///mlruns.db", "the MLflow store; runs go to its experiment caher-<profile>"),
+    "tracking_uri": (DEFAULT_TRACKING_URI, "the MLflow store; runs go to its experiment caher-<profile>"),
     "defs_dir": ("DIR", "experiments (<name>.yaml), profiles (profiles/<name>.yaml), algo presets (algo/<name>.yaml) "
                         "and Python modules of your own, beside the built-in ones (a file of DIR replaces the built-in "
                         "one of its name; docs/usage.md, \"Your own method\")"),
@@ -188,7 +186,7 @@ class Job:
 
 def _job_seeds(run_dir: Path) -> tuple[int, ...] | None:
     """The seeds of the K-seed job that made this run dir (its ``job.json``), or None for a single-seed run."""
-    f = run_dir / "job.json"
+    f = run_dir / JOB_FILE
     if not f.is_file():
         return None
     return tuple(int(x) for x in json.loads(f.read_text())["seeds"])
@@ -234,7 +232,7 @@ def plan_runs(experiments: list[str], profile_name: str, runs_dir: str | Path, d
     """The runs of these experiments under a profile, shared cells once, each with its state."""
     from experiments.train import compose
 
-    from caher.tracking import cell_key
+    from caher.identity import cell_key
 
     profile = load_yaml("profile", profile_name)
     exps = {name: load_yaml("experiment", name) for name in experiments}
@@ -250,7 +248,10 @@ def plan_runs(experiments: list[str], profile_name: str, runs_dir: str | Path, d
                 cells[key] = (ov, cfg.algo, cfg.impl)
     runs = []
     # Seed-major, so that every cell has a run early in a sweep that is cut off.
+    tasks = profile.get("tasks")  # a profile may train some tasks only (e.g. long: Push)
     for seed, (key, (ov, algo, impl)) in itertools.product(profile["seeds"], cells.items()):
+        if tasks is not None and key.split("/")[1] not in tasks:
+            continue
         epochs = int(profile["epochs"][key.split("/")[1]])
         prof = [f"train.epochs={epochs}", f"train.eval_episodes={profile['eval_episodes']}", *profile.get("overrides", [])]
         r = Run(cell=key, seed=int(seed), overrides=[*ov, *prof], epochs=epochs, algo=algo, impl=str(impl),
@@ -262,23 +263,12 @@ def plan_runs(experiments: list[str], profile_name: str, runs_dir: str | Path, d
     return runs
 
 
-def comparable(cfg) -> dict:
-    d = OmegaConf.to_container(OmegaConf.structured(cfg), resolve=False, enum_to_str=True)
-    for key in VOLATILE:
-        node, *rest = key.split(".")
-        if rest:
-            d.get(node, {}).pop(rest[0], None)
-        else:
-            d.pop(node, None)
-    return d
-
-
 def classify(r: Run, data_dir: str | None = None) -> None:
     """Set ``r.state`` from its run dir: the trainer's ``status.json`` and saved ``config.yaml``."""
     from caher.tracking import flatten
     from experiments.train import compose, load_saved
 
-    status_file, saved = r.run_dir / "status.json", r.run_dir / "config.yaml"
+    status_file, saved = r.run_dir / STATUS_FILE, r.run_dir / CONFIG_FILE
     if not status_file.is_file() or not saved.is_file():
         r.state = "start"
         return
@@ -334,9 +324,6 @@ def execute(cmd: list[str], log_path: str) -> dict:
     return {"start": t0, "end": time.time(), "rc": rc}
 
 
-RUN_FILES = ("status.json", "config.yaml", "checkpoint.pt", "job.json", "train.log")
-
-
 def remove_run_dir(d: Path) -> None:
     """Delete a run dir for a fresh start, and nothing else: it must be a folder that holds only what a
     caher-train run writes (or nothing), at least three levels below the file system's root; anything else
@@ -351,15 +338,6 @@ def remove_run_dir(d: Path) -> None:
         raise SweepError(f"refusing to delete {d}: it does not look like a caher-train run dir "
                          f"(none of {', '.join(RUN_FILES)} in it)")
     shutil.rmtree(r)
-
-
-def resumable(run_dir: Path) -> bool:
-    """A checkpoint to resume from: the latest, or the one kept before it (caher.checkpoint.prev_path),
-    which caher-train falls back to when the latest is cut off or corrupt."""
-    from caher.checkpoint import prev_path
-
-    ck = run_dir / "checkpoint.pt"
-    return ck.is_file() or prev_path(ck).is_file()
 
 
 class TrainJob:
@@ -815,7 +793,7 @@ def absolute_paths(o: dict[str, str | None], cwd: Path | None = None) -> None:
 def print_where(sets: list[DemoSet], o: dict[str, str | None]) -> None:
     """The plan's last lines: the demo sets built before any run starts, and where the runs, their MLflow
     records and the report go."""
-    from caher.tracking import redact
+    from caher.tracking import absolute_uri, redact
 
     data, profile, uri = Path(o["data_dir"]), o["profile"], o["tracking_uri"]
     build = [f for ds in sets for f in ds.files_to_build()]
@@ -828,7 +806,7 @@ def print_where(sets: list[DemoSet], o: dict[str, str | None]) -> None:
     elif sets:
         print(f"  demo sets: the {len(sets)} it needs are in {data}")
     print(f"  run dirs: {Path(o['runs_dir']) / profile}/<cell>/s<seed>")
-    at_home = Path.cwd().resolve() == ROOT and uri == f"sqlite:///{ROOT / 'mlruns.db'}"
+    at_home = Path.cwd().resolve() == ROOT and uri == absolute_uri(DEFAULT_TRACKING_URI, ROOT)
     ui = ("make mlflow-ui shows it" if at_home else f"mlflow ui --backend-store-uri {uri} shows it"
           if uri.startswith(("sqlite:", "file:", "/")) else "")
     print(f"  MLflow: experiment caher-{profile} in {redact(uri)}" + (f" ({ui})" if ui else ""))
