@@ -6,6 +6,8 @@
     caher-report trajectories --profile quick -o trajectories.csv.gz  # Figures 14-15's table, beside runs.csv
     caher-report floor --from runs.csv                                 # the chance floor (needs the envs)
     caher-report curves --from runs.csv --algo td3_caher               # per-seed success per epoch, markdown
+    caher-report render runs/quick/.../s0 -o episode.gif               # one eval episode of a run's policy
+    caher-report clips --profile quick                                 # one clip per λ of Figures 14-15's grid
 """
 
 from __future__ import annotations
@@ -65,6 +67,26 @@ def parser() -> argparse.ArgumentParser:
     c.add_argument("--from", dest="from_csv", metavar="CSV", nargs="+", help="tidy CSVs instead of a store")
     c.add_argument("--algo", help="only this algo")
     c.add_argument("--threshold", type=float, default=0.9, help="first epoch at or above it (default %(default)s)")
+    c.add_argument("--at", help="instead: one row per cell, its success at these epochs with an interval, e.g. 5,10,15,20")
+    c.add_argument("--window", type=int, default=1, help="with --at: each seed's mean over this many epochs ending "
+                                                         "there (default %(default)s)")
+    size = argparse.ArgumentParser(add_help=False)
+    size.add_argument("--eval-seed", type=int, help="the episode's reset seed (default: the trainer's seed of eval "
+                                                    "episode 0 of the run's last epoch, caher.trainer.eval_seed)")
+    size.add_argument("--frames", type=int, help="at most this many frames (default: the whole episode, T + 1)")
+    size.add_argument("--width", type=int, default=320, help="pixels (default %(default)s)")
+    size.add_argument("--height", type=int, default=240, help="pixels (default %(default)s)")
+    v = sub.add_parser("render", parents=[size], help="render one deterministic eval episode of a run's policy to a "
+                                                      "GIF or MP4 (needs OpenGL: libosmesa6, EGL or a display)")
+    v.add_argument("run_dir", help="a trained run's folder (holding policy.pt, config.yaml, status.json)")
+    v.add_argument("-o", "--output", required=True, help="clip path; .gif or .mp4 picks the format")
+    k = sub.add_parser("clips", parents=[store, size], help="render one clip per λ of the action-loss grid (seed "
+                                                             "--seed's runs, one eval seed) into <out>/clips/")
+    k.add_argument("--runs", help="find the run dirs under this folder (their config.yaml) instead of the store's "
+                                  "caher.run_dir tags")
+    k.add_argument("--seed", type=int, default=0, help="the runs' training seed (default %(default)s)")
+    k.add_argument("--out", help="the report folder (default reports/out/<profile>)")
+    k.add_argument("--format", choices=("gif", "mp4"), default="gif", help="clip format (default %(default)s)")
     r = sub.add_parser("readme", help="regenerate the README's results section from a committed results folder")
     r.add_argument("--results", required=True, help="a results folder, e.g. reports/results/quick")
     r.add_argument("--readme", default="README.md", help="the file to update (default %(default)s)")
@@ -269,6 +291,12 @@ def _curves(args) -> None:
         df = df[df["algo"] == args.algo]
     if df.empty:
         raise ReportError(f"no finished runs{' of ' + args.algo if args.algo else ''} there")
+    if args.at:
+        from .stats import StatsConfig
+        from .tables import epochs_table_md
+
+        print(epochs_table_md(df, [int(e) for e in _span(args.at)], StatsConfig(), args.window))
+        return
     print(seed_curves_md(df, args.threshold))
 
 
@@ -282,12 +310,59 @@ def _readme(args) -> None:
     print(f"{args.readme}: results section rebuilt from {results}")
 
 
+def _render(args) -> None:
+    from . import render
+
+    render.check_output(Path(args.output))
+    why = render.unavailable()
+    if why:
+        raise ReportError(why)
+    print(render.describe(render.render(args.run_dir, args.output, args.eval_seed, args.frames, args.width,
+                                        args.height)))
+
+
+def _clips(args) -> None:
+    from . import render
+
+    if not (args.profile or args.runs):
+        raise ReportError("clips needs --profile (the store's λ grid) or --runs DIR (a sweep's runs folder)")
+    if args.profile is None and args.out is None:
+        raise ReportError("clips --runs without --profile needs --out (the report folder)")
+    out = Path(args.out or f"reports/out/{args.profile}")
+    ext = f".{args.format}"
+    render.check_output(Path(f"clip{ext}"))
+    if args.runs:
+        if not Path(args.runs).is_dir():
+            raise ReportError(f"--runs {args.runs} is not a folder: name a sweep's runs folder (e.g. runs)")
+        dirs, lines = render.run_dirs_from_folder(Path(args.runs), args.seed, args.profile), []
+    else:
+        dirs, lines = render.run_dirs_from_store(args.profile, _uri(args), args.seed)
+    for line in lines:
+        print(line)
+    if not dirs:
+        where = f"under {args.runs}" if args.runs else "named by the store"
+        raise ReportError(f"no run dir of the lambda grid at seed {args.seed} {where}: run `make sweep-lambda "
+                          f"PROFILE={args.profile or 'quick'}`, or pass --runs DIR")
+    why = render.unavailable()
+    if why:
+        raise ReportError(why)
+    clips = render.render_lambda_clips(dirs, out, args.eval_seed, args.frames, args.width, args.height, ext)
+    if not clips:
+        raise ReportError(f"no clip rendered: none of the {len(dirs)} run dirs holds a policy.pt")
+    print(f"{len(clips)} clips -> {out / render.CLIPS}; rebuild the report (caher-report build ... --out {out}) to "
+          f"show them")
+
+
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     warnings.filterwarnings("ignore", category=FutureWarning)
+    if args.cmd in ("render", "clips"):
+        from .render import configure_gl
+
+        configure_gl()  # MUJOCO_GL / PYOPENGL_PLATFORM are read when mujoco and PyOpenGL are imported
     try:
         {"build": _build, "export": _export, "trajectories": _trajectories, "floor": _floor, "curves": _curves,
-         "readme": _readme}[args.cmd](args)
+         "readme": _readme, "render": _render, "clips": _clips}[args.cmd](args)
     except ReportError as e:
         print(f"caher-report: error: {e}", file=sys.stderr)
         return 2

@@ -24,6 +24,7 @@ figure{margin:1em 0}figure img{max-width:100%;border:1px solid #eee}figcaption{f
 div.row2{display:flex;gap:1%}div.row2 figure{width:49.5%;margin:.3em 0}.top{border:1px solid #d9a;padding:.5em;background:#fdf3f3}
 small{color:#666}li{margin:.2em 0}.paper{color:#777}blockquote{color:#444;border-left:3px solid #ccc;margin:.6em 0;padding-left:.8em}
 table.tbl td small{font-size:11px}code{background:#f4f4f4;padding:0 .2em}
+div.clips{display:flex;flex-wrap:wrap;gap:1%}div.clips figure{width:24%;margin:.3em 0}div.clips img,div.clips video{width:100%}
 """
 
 
@@ -111,7 +112,11 @@ def write(report: Report) -> tuple[Path, Path]:
         md += [f"- {e.title}: {e.missing}" for e in absent]
         h.append("<h2>Not built</h2><p>Each with the command that builds it:</p><ul>"
                  + "".join(f"<li>{html.escape(e.title)}: {_code(e.missing)}</li>" for e in absent) + "</ul>")
+    clips_at, clips_md, clips_h = _clips(report)
     for i, e in enumerate(report.entries):
+        if i == clips_at:
+            md += clips_md
+            h += clips_h
         h.append(f"<h2 id='e{i}'>{html.escape(e.title)}</h2><p>Reproduces: {html.escape(e.reproduces)}</p>")
         md += ["", f"## {e.title}", "", f"Reproduces: {e.reproduces}", ""]
         if e.missing:
@@ -136,6 +141,9 @@ def write(report: Report) -> tuple[Path, Path]:
         h.append(f"<p class='note'>Files: {links}</p>")
         md.append("")
         md.append("Files: " + ", ".join(f"[{p.name}]({_rel(p, out)})" for p in files))
+    if clips_at == len(report.entries):
+        md += clips_md
+        h += clips_h
     h.append("</body></html>")
     (out / "index.md").write_text("\n".join(md) + "\n")
     (out / "index.html").write_text("\n".join(h) + "\n")
@@ -145,3 +153,58 @@ def write(report: Report) -> tuple[Path, Path]:
 def _body(markdown: str) -> str:
     """A table's or the claims' Markdown without its own heading and "Reproduces" line."""
     return markdown.split("\n", 3)[-1].strip()
+
+
+# ---- clips of the policy (reports.render), after the last of Figures 14-15's entries -------------------------
+
+CLIPS_TITLE = "Clips of the policy per λ"
+CLIP_FACTS = (("seed", "seed"), ("eval_seed", "eval seed"), ("success", "success"))  # clips.json key, caption word
+
+
+def _num(v) -> str:
+    return f"{v:g}" if isinstance(v, float) else str(v)
+
+
+def _clips(report: Report) -> tuple[int, list[str], list[str]]:
+    """(where the clips block goes: the index of the entry it precedes, its Markdown lines, its HTML parts). Shows
+    every clip in ``<out>/clips/``; without clips, where the λ grid's figures are built, one line with the command
+    that renders them, or why this machine cannot."""
+    from . import render
+    from .build import shown_path
+
+    lam = [i for i, e in enumerate(report.entries) if e.kind == "figure" and "per λ" in e.title]
+    if not lam:
+        return -1, [], []
+    at, out = lam[-1] + 1, report.out
+    found = render.clips_in(out)
+    built = any(not report.entries[i].missing for i in lam)
+    if not found and not built:
+        return -1, [], []
+    profile = str(report.provenance.get("profile") or "PROFILE")
+    default_out = Path(f"reports/out/{profile}")
+    where = "" if out.resolve() == default_out.resolve() else f" --out {shown_path(out)}"
+    cmd = f"caher-report clips --profile {profile}{where}"
+    md, h = ["", f"### {CLIPS_TITLE}", ""], [f"<h3>{CLIPS_TITLE}</h3>"]
+    if not found:
+        why = render.unavailable()
+        line = (f"No clips: {why}; then `{cmd}`." if why else
+                f"No clips: `{cmd}` renders one evaluation episode per λ (seed 0's runs, one eval seed) into clips/.")
+        return at, md + [line, ""], [f"<p class='note'>{_code(line)}</p>"]
+    seeds = sorted({str(i.get("eval_seed")) for _, _, i in found if i.get("eval_seed") is not None})
+    line = (f"One deterministic evaluation episode per λ, rendered by MuJoCo from each run's policy.pt "
+            f"({'eval seed ' + ', '.join(seeds) if seeds else 'eval seed unknown'}); `{cmd}` renders them again.")
+    md += [line, ""]
+    cells = []
+    for lam_v, p, i in found:
+        caption = ", ".join([f"λ = {lam_v}"] + [f"{name} {_num(i[k])}" for k, name in CLIP_FACTS
+                                                 if isinstance(i.get(k), (int, float))])
+        src = _rel(p, out)
+        if p.suffix.lower() == ".gif":
+            md.append(f"![{caption}]({src})")
+            media = f"<img src='{src}' alt='{html.escape(caption)}'>"
+        else:
+            md.append(f"[{caption} ({p.name})]({src})")
+            media = f"<video src='{src}' controls loop muted></video>"
+        cells.append(f"<figure>{media}<figcaption>{html.escape(caption)}</figcaption></figure>")
+    h += [f"<p class='note'>{_code(line)}</p>", f"<div class='clips'>{''.join(cells)}</div>"]
+    return at, md + [""], h
