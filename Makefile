@@ -57,6 +57,7 @@ $(STAMP): pyproject.toml Makefile
 	$(BIN)/python -m pip install -q $(TORCH)
 	$(BIN)/python -m pip install -q -e ".[test]"
 	$(BIN)/python -c "import torch, mujoco, gymnasium_robotics, sklearn, hydra, mlflow; assert mujoco.__version__ == '3.11.0', mujoco.__version__"
+	@echo "rendering clips (caher-report render, caher-report clips) needs the system package libosmesa6 (apt-get install libosmesa6), EGL or a display"
 	touch $(STAMP)
 
 test: setup
