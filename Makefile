@@ -7,8 +7,11 @@ STAMP := $(VENV)/.setup-stamp
 # torch first, pinned: an unpinned torch pulls a multi-GB CUDA build; this one is a local CPU wheel.
 TORCH := torch==2.13.0
 NPROC := $(shell nproc 2>/dev/null || echo 1)
+# The MLflow store every command uses when given none: caher.identity.DEFAULT_TRACKING_URI, written out here since
+# make cannot import it (tests/test_identity.py checks that the two agree).
+MLFLOW_STORE := sqlite:///mlruns.db
 
-.PHONY: bench-ablation setup test train demos mlflow-ui mlflow-ui-stop mlflow-server mlflow-server-stop bench bench-solve bench-caher bench-caher-bc bench-algos clean \
+.PHONY: bench-ablation setup test test-fast train demos mlflow-ui mlflow-ui-stop mlflow-server mlflow-server-stop bench bench-solve bench-caher bench-caher-bc bench-algos clean \
 	reproduce-table1 reproduce-table2 sweep-demos sweep-ratio sweep-lambda reproduce-all report tune
 
 setup: $(STAMP)
@@ -22,9 +25,10 @@ help:
 	  "Start here:" \
 	  "  setup                build .venv: torch==2.13.0 (a CPU wheel), then caher and its test tools" \
 	  "  test                 the test suite" \
+	  "  test-fast            its fast part (pytest -m fast: no training runs), a few minutes" \
 	  "  reproduce-table1     Table 1 and Figures 2-3 (sweep table1), then its report; PROFILE=smoke first" \
 	  "  report               tables, figures and index.html of PROFILE into reports/out/PROFILE/" \
-	  "  mlflow-ui            the MLflow UI on http://127.0.0.1:5000 (store sqlite:///mlruns.db), in the background" \
+	  "  mlflow-ui            the MLflow UI on http://127.0.0.1:5000 (store $(MLFLOW_STORE)), in the background" \
 	  "  mlflow-ui-stop       stop the UI that make mlflow-ui started" \
 	  "" \
 	  "The paper's other experiments (each a sweep, then its report):" \
@@ -63,6 +67,10 @@ $(STAMP): pyproject.toml Makefile
 test: setup
 	$(BIN)/python -m pytest -q
 
+# The tests marked fast (pyproject.toml): every module's pure parts, no training run.
+test-fast: setup
+	$(BIN)/python -m pytest -q -m fast
+
 # One default run: TD3 + CAHER on FetchPush-v4 (see README for overrides).
 train: setup
 	$(BIN)/caher-train $(ARGS)
@@ -78,9 +86,9 @@ MLFLOW_UI_PID := .mlflow-ui.pid
 mlflow-ui: setup
 	@if [ -f $(MLFLOW_UI_PID) ] && kill -0 $$(cat $(MLFLOW_UI_PID)) 2>/dev/null; then \
 	  echo "MLflow UI already running (pid $$(cat $(MLFLOW_UI_PID))); stop it with 'make mlflow-ui-stop'"; exit 0; fi; \
-	MLFLOW_SERVER_ENABLE_JOB_EXECUTION=false setsid $(BIN)/mlflow ui --backend-store-uri sqlite:///mlruns.db \
+	MLFLOW_SERVER_ENABLE_JOB_EXECUTION=false setsid $(BIN)/mlflow ui --backend-store-uri $(MLFLOW_STORE) \
 	  --host 127.0.0.1 --port $(MLFLOW_PORT) --workers 1 > .mlflow-ui.log 2>&1 & echo $$! > $(MLFLOW_UI_PID); \
-	echo "MLflow UI on http://127.0.0.1:$(MLFLOW_PORT) (store: sqlite:///mlruns.db, log .mlflow-ui.log); stop: make mlflow-ui-stop"
+	echo "MLflow UI on http://127.0.0.1:$(MLFLOW_PORT) (store: $(MLFLOW_STORE), log .mlflow-ui.log); stop: make mlflow-ui-stop"
 
 mlflow-ui-stop:
 	@if [ -f $(MLFLOW_UI_PID) ]; then kill -- -$$(cat $(MLFLOW_UI_PID)) 2>/dev/null || true; rm -f $(MLFLOW_UI_PID); \

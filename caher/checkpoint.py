@@ -28,6 +28,8 @@ from pathlib import Path
 
 import torch
 
+from .identity import CHECKSUM_SUFFIX, prev_file
+
 log = logging.getLogger("caher")
 
 CHUNK = 1 << 20
@@ -38,13 +40,13 @@ class CheckpointError(RuntimeError):
 
 
 def prev_path(path: str | Path) -> Path:
-    path = Path(path)
-    return path.with_name(path.name + ".prev")
+    """``<name>.prev``, the file kept before the latest (caher.identity.prev_file)."""
+    return prev_file(path)
 
 
 def sidecar(path: str | Path) -> Path:
     path = Path(path)
-    return path.with_name(path.name + ".sha256")
+    return path.with_name(path.name + CHECKSUM_SUFFIX)
 
 
 def _write_bytes(f, data: bytes) -> None:

@@ -13,6 +13,8 @@ from typing import Any, Optional
 
 from omegaconf import MISSING
 
+from .identity import DEFAULT_TRACKING_URI
+
 
 class Device(str, Enum):
     auto = "auto"
@@ -172,7 +174,7 @@ class TrainConfig:
 @dataclass
 class MlflowConfig:
     enabled: bool = True
-    tracking_uri: str = "sqlite:///mlruns.db"
+    tracking_uri: str = DEFAULT_TRACKING_URI
     experiment: str = "caher"
     run_name: Optional[str] = None
 

@@ -3,7 +3,7 @@
 :func:`claim` takes an exclusive ``flock`` on the run dir itself (a descriptor of the folder, so that no
 lock file is left in it) and holds it until the process ends (the kernel drops it then, however the
 process ends: flock(2)), so a second ``caher-train`` started on the same run dir, fresh or resumed, is
-refused before it writes anything there.
+refused before it writes anything there. What a run dir holds (its files' names): :mod:`caher.identity`.
 """
 
 from __future__ import annotations

@@ -34,13 +34,12 @@ from .buffers import to_torch
 from .collect import ProcessEpisodeBatch, StackedNumpyPolicy, explore_seed, run_episodes
 from .config import Config
 from .envs import EpisodeBatch, episode_batch, resolve_vector_mode
+from .identity import CHECKPOINT_FILE, CONFIG_FILE, JOB_FILE, resumable
 from .networks import StackedActor, StackedCritics
-from .trainer import (CKPT, Divergence, Progress, SeedRun, Stopwatch, StopSignal, eval_seed, guard_finite,
+from .trainer import (Divergence, Progress, SeedRun, Stopwatch, StopSignal, eval_seed, guard_finite,
                       load_demos, outcome, process_setup, train_seed)
 
 log = logging.getLogger("caher")
-
-JOB = "job.json"  # in each seed dir: the job's run dir and seeds, so that any seed dir resumes the job
 
 
 # -- configuration and run dirs ------------------------------------------------------------------------
@@ -75,21 +74,21 @@ def find_job(resume: str) -> dict | None:
     ``resume`` may be the job's run dir as given at its start (``run_dir/s<seed>`` layout or a ``{seed}``
     template) or any one of its seed dirs."""
     p = Path(resume)
-    if "{seed}" not in resume and (p / "config.yaml").is_file():
-        if not (p / JOB).is_file():
+    if "{seed}" not in resume and (p / CONFIG_FILE).is_file():
+        if not (p / JOB_FILE).is_file():
             return None  # a single-seed run
-        job = json.loads((p / JOB).read_text())
+        job = json.loads((p / JOB_FILE).read_text())
         return {"run_dir": job["run_dir"], "seeds": [int(s) for s in job["seeds"]]}
     pattern = resume.replace("{seed}", "*") if "{seed}" in resume else str(p / "s*")
     dirs = sorted(Path(d) for d in glob.glob(glob.escape(pattern).replace(glob.escape("*"), "*")))
     jobs = {}
     for d in dirs:
-        if (d / JOB).is_file():
-            job = json.loads((d / JOB).read_text())
+        if (d / JOB_FILE).is_file():
+            job = json.loads((d / JOB_FILE).read_text())
             jobs[tuple(int(s) for s in job["seeds"])] = job
     if not jobs:
-        raise FileNotFoundError(f"resume={resume}: no config.yaml there and no seed dirs of a K-seed job (<seed dir>/{JOB}): "
-                                "pass the run dir of an earlier caher-train run")
+        raise FileNotFoundError(f"resume={resume}: no {CONFIG_FILE} there and no seed dirs of a K-seed job "
+                                f"(<seed dir>/{JOB_FILE}): pass the run dir of an earlier caher-train run")
     if len(jobs) > 1:
         raise ValueError(f"resume={resume} holds {len(jobs)} K-seed jobs (seeds {'; '.join(map(str, jobs))}): "
                          "pass one seed dir of the job to resume")
@@ -351,7 +350,7 @@ class Seat(SeedRun):
         self.ck: dict | None = None
 
     def _load_checkpoint(self) -> dict:
-        return self.ck if self.ck is not None else checkpoint.load(self.run_dir / CKPT)
+        return self.ck if self.ck is not None else checkpoint.load(self.run_dir / CHECKPOINT_FILE)
 
 
 # -- the K-seed trainer -----------------------------------------------------------------------------------
@@ -398,7 +397,7 @@ class StackedTrainer:
                 seat._open(seat.cfg, env_id, resume)
                 seat.ck = None
                 job = {"format": "caher-job-v1", "run_dir": str(Path(self.job_dir).absolute()), "seeds": self.seeds}
-                (seat.run_dir / JOB).write_text(json.dumps(job))
+                (seat.run_dir / JOB_FILE).write_text(json.dumps(job))
             self.stack.agent.pull()  # the restored agents (or the fresh ones) into the stacked networks
         except BaseException:
             self.envs.close()
@@ -408,8 +407,7 @@ class StackedTrainer:
         """Every seed's checkpoint; one clear error when they are not all at the same epoch."""
         cks = []
         for d in self.dirs:
-            there = (d / CKPT).is_file() or checkpoint.prev_path(d / CKPT).is_file()
-            cks.append(checkpoint.load(d / CKPT) if there else None)
+            cks.append(checkpoint.load(d / CHECKPOINT_FILE) if resumable(d) else None)
         epochs = [None if ck is None else int(ck["progress"]["epoch"]) for ck in cks]
         if len(set(epochs)) > 1:
             at = ", ".join(f"seed {s}: {'no checkpoint' if e is None else f'epoch {e}'}" for s, e in zip(self.seeds, epochs))

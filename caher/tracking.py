@@ -13,6 +13,7 @@ import time
 from pathlib import Path
 
 from . import hardware
+from .identity import SPOOL_DIR, cell_key, fmt_number  # cell_key: the run's name and tags below
 
 try:
     import fcntl
@@ -29,22 +30,6 @@ def flatten(d: dict, prefix: str = "") -> dict[str, str]:
         else:
             out[key] = str(v)
     return out
-
-
-def _fmt(x: float) -> str:
-    """1.0 -> '1', 0.5 -> '0.5': numbers in cell keys read as written in the presets."""
-    return f"{float(x):g}"
-
-
-def cell_key(cfg) -> str:
-    """The run's grid cell as a stable, readable key: ``algo/task/quality/n<count>/r<ratio>/l<action_l2>``
-    (``td3_caher/push/high/n2000/r1:1/l1``). A run without demos has quality ``none``, count 0 and
-    ratio ``-``, so ``ddpg`` and ``ddpg_her`` cells are the same whatever demo set a grid names."""
-    d = cfg.demos
-    has_demos = bool(d.path) or d.count > 0
-    quality = getattr(d.quality, "value", d.quality) if has_demos else "none"
-    ratio = d.ratio if has_demos else "-"
-    return f"{cfg.algo}/{cfg.task.name}/{quality}/n{d.count if has_demos else 0}/r{ratio}/l{_fmt(cfg.actor.action_l2)}"
 
 
 def git_state() -> tuple[str, bool]:
@@ -84,7 +69,7 @@ def run_tags(cfg, env_id: str | None = None, run_dir: str | Path | None = None) 
         "caher.demo_quality": quality,
         "caher.demo_count": n[1:],
         "caher.ratio": ratio[1:],
-        "caher.action_l2": _fmt(cfg.actor.action_l2),
+        "caher.action_l2": fmt_number(cfg.actor.action_l2),
         "caher.experiment": cfg.sweep.experiments,
         "caher.profile": cfg.sweep.profile,
         "caher.git_commit": commit,
@@ -116,7 +101,6 @@ PERMANENT = {"INVALID_PARAMETER_VALUE", "RESOURCE_DOES_NOT_EXIST", "PERMISSION_D
 # retries with backoff factor 2 (about 4 minutes, MLflow docs, environment variables); set only where unset.
 SHORT_HTTP = {"MLFLOW_HTTP_REQUEST_MAX_RETRIES": "2", "MLFLOW_HTTP_REQUEST_BACKOFF_FACTOR": "1",
               "MLFLOW_HTTP_REQUEST_TIMEOUT": "60"}
-SPOOL = "mlflow-spool"
 
 
 def _first_line(e: BaseException) -> str:
@@ -374,7 +358,7 @@ class Tracker:
         self.run_id: str | None = None
         self.logged_steps: set[int] = set()  # steps of a resumed run that the store has (see start)
         self.uri = tracking_uri
-        self.spool = Spool(Path(spool_dir) / SPOOL) if enabled and spool_dir is not None else None
+        self.spool = Spool(Path(spool_dir) / SPOOL_DIR) if enabled and spool_dir is not None else None
         self._down = False  # an outage already warned about
         if not enabled:
             return

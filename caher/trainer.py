@@ -24,12 +24,10 @@ from .agent import resolve_device
 from .config import Config
 from .collect import ProcessEpisodeBatch, explore_seed, run_episodes
 from .envs import TASKS, EnvSpec, EpisodeBatch, episode_batch, make_env, resolve_vector_mode, reward_fn
+from .identity import CHECKPOINT_FILE, CONFIG_FILE, EVAL_FILE, POLICY_FILE, STATUS_FILE
 from .tracking import Tracker, run_name, run_tags
 
 log = logging.getLogger("caher")
-
-CKPT = "checkpoint.pt"
-POLICY = "policy.pt"
 
 
 def ema_step(prev: float | None, value: float, beta: float = 0.9) -> float:
@@ -159,13 +157,13 @@ class SeedRun:
         if not resume:
             self.tracker.log_params(OmegaConf.to_container(OmegaConf.structured(cfg), resolve=True, enum_to_str=True))
             self.tracker.log_params({"env_id": env_id, "device_resolved": str(self.device), **self.demo_ident})
-        (self.run_dir / "config.yaml").write_text(OmegaConf.to_yaml(OmegaConf.structured(cfg)))
+        (self.run_dir / CONFIG_FILE).write_text(OmegaConf.to_yaml(OmegaConf.structured(cfg)))
         if resume:
             self._log_pending()
 
     # -- checkpoints ---------------------------------------------------------------------------
     def _load_checkpoint(self) -> dict:
-        return checkpoint.load(self.run_dir / CKPT)
+        return checkpoint.load(self.run_dir / CHECKPOINT_FILE)
 
     def _restore(self) -> str | None:
         ck = self._load_checkpoint()
@@ -191,9 +189,9 @@ class SeedRun:
         """``status.json`` beside the checkpoint: how far the run got, for sweeps to skip or resume it."""
         st = {"status": status, "epoch": self.progress.epoch, "epochs": self.cfg.train.epochs,
               "mlflow_run_id": self.tracker.run_id, **({"reason": reason} if reason else {})}
-        tmp = self.run_dir / "status.json.tmp"
+        tmp = self.run_dir / (STATUS_FILE + ".tmp")
         tmp.write_text(json.dumps(st))
-        os.replace(tmp, self.run_dir / "status.json")
+        os.replace(tmp, self.run_dir / STATUS_FILE)
 
     def _save(self, epoch_metrics: dict | None = None) -> None:
         state = {
@@ -206,9 +204,9 @@ class SeedRun:
             "mlflow_run_id": self.tracker.run_id,
             "config": OmegaConf.to_yaml(OmegaConf.structured(self.cfg)),
         }
-        checkpoint.save(self.run_dir / CKPT, state)
-        checkpoint.save(self.run_dir / POLICY, self.algo.policy_state())
-        self.tracker.log_artifact(self.run_dir / POLICY)
+        checkpoint.save(self.run_dir / CHECKPOINT_FILE, state)
+        checkpoint.save(self.run_dir / POLICY_FILE, self.algo.policy_state())
+        self.tracker.log_artifact(self.run_dir / POLICY_FILE)
 
     def epoch_metrics(self, ev: dict, train_success: list, upd: list, extra: dict, watch: "Stopwatch") -> dict:
         p = self.progress
@@ -239,9 +237,9 @@ class SeedRun:
         """Eval states to the run dir and MLflow, then checkpoint (with the epoch's metrics, for a kill
         before the metric log), the metric log, and the status file."""
         with watch("log"):
-            np.savez_compressed(self.run_dir / "eval_last.npz", **{k: ev[k] for k in EVAL_ARRAYS})
+            np.savez_compressed(self.run_dir / EVAL_FILE, **{k: ev[k] for k in EVAL_ARRAYS})
             # As an artifact too, so reports (Figures 14-15) read the store alone: eval/epoch_0001.npz, ...
-            self.tracker.log_artifact_as(self.run_dir / "eval_last.npz", f"eval/epoch_{epoch:04d}.npz")
+            self.tracker.log_artifact_as(self.run_dir / EVAL_FILE, f"eval/epoch_{epoch:04d}.npz")
         m["time/log_s"] = watch.total["log"]  # the checkpoint write is not in it
         m["wall_time_s"] = self.progress.wall_time_s
         saved = epoch % self.cfg.train.checkpoint_every == 0 or epoch == self.cfg.train.epochs
@@ -269,9 +267,9 @@ def outcome(seats: list[SeedRun], stop: "StopSignal", resume_at: Path):
             log.warning("%s: stopped after epoch %d; resume with resume=%s", stop.signame, seats[0].progress.epoch, resume_at)
         else:
             for s in seats:
-                s.tracker.log_artifact(s.run_dir / "config.yaml")
-                if (s.run_dir / "eval_last.npz").exists():
-                    s.tracker.log_artifact(s.run_dir / "eval_last.npz")
+                s.tracker.log_artifact(s.run_dir / CONFIG_FILE)
+                if (s.run_dir / EVAL_FILE).exists():
+                    s.tracker.log_artifact(s.run_dir / EVAL_FILE)
             status = "FINISHED"
             for s in seats:
                 s._write_status(status)

@@ -6,8 +6,8 @@
   15 s (MLflow's own client would retry for minutes), or an ``sqlite:///`` file in a folder that does not exist;
 * :func:`check_hardware` — ``agent.precision=bf16`` on a CPU without bf16 matrix units (emulated there,
   about 20x slower: :mod:`caher.hardware`);
-* :func:`check_resume` — a resumed run's override of a key that resume does not change, whose value
-  differs from the run's saved one (today it would be silently ignored).
+* :func:`check_resume` — a resumed run's override of a key that resume does not change (outside
+  :data:`caher.identity.RESUMABLE`), whose value differs from the run's saved one (it would be silently ignored).
 """
 
 from __future__ import annotations
@@ -22,6 +22,7 @@ from urllib.parse import urlsplit
 
 from .buffers import parse_ratio
 from .config import Config
+from .identity import RESUMABLE
 from .tracking import redact
 
 
@@ -112,7 +113,7 @@ def _show(v) -> str:
     return str(v)
 
 
-def check_resume(saved, cfg, overrides: list[str], resumable: tuple[str, ...], run_dir: str | Path) -> None:
+def check_resume(saved, cfg, overrides: list[str], run_dir: str | Path, resumable: tuple[str, ...] = RESUMABLE) -> None:
     """Refuse (``ValueError``) a command-line override of a key outside ``resumable`` whose value
     differs from the run's ``saved`` config: resume continues the saved run, it would not apply it."""
     from omegaconf import OmegaConf

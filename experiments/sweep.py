@@ -35,14 +35,13 @@ from pathlib import Path
 import yaml
 from omegaconf import OmegaConf
 
-from caher.identity import (CONFIG_FILE, DEFAULT_TRACKING_URI, JOB_FILE, RUN_FILES, STATUS_FILE, VOLATILE,  # noqa: F401
-                            comparable, resumable)
+# What makes two configs the same run (comparable: all keys but caher.identity.VOLATILE) and a run dir's files
+from caher.identity import CONFIG_FILE, DEFAULT_TRACKING_URI, JOB_FILE, RUN_FILES, STATUS_FILE, comparable, resumable
 
 BUILTIN = Path(__file__).parent / "sweeps"
 HERE = BUILTIN  # option defs_dir: read before the built-in experiments and profiles/ (see _folders)
 ROOT = Path(__file__).resolve().parents[1]
 LAUNCHERS = ("local", "slurm", "submitit_local")
-# What makes two configs the same run (VOLATILE, comparable) and a run dir's files: caher.identity.
 OPTIONS = {"profile": "quick", "defs_dir": None, "jobs": "0", "launcher": "local", "runs_dir": "runs", "data_dir": None,
            "tracking_uri": DEFAULT_TRACKING_URI, "rerun_changed": "false", "dry_run": "false",
            "slurm_partition": None, "slurm_time_min": "720",

@@ -22,14 +22,10 @@ from omegaconf import DictConfig, OmegaConf
 import baselines.ddpgfd  # noqa: F401  (impl=ddpgfd joins the registry, caher.algos.IMPLS)
 import baselines.gail  # noqa: F401  (impl=gail)
 from caher.config import Config, register
+# the keys a resumed run may change, and the old behaviour of keys a saved config predates
+from caher.identity import CONFIG_FILE, HYDRA_DIR, LEGACY_DEFAULTS, RESUMABLE
 
 log = logging.getLogger("caher")
-
-# Keys a resumed run may change; everything else comes from the run's saved config.
-RESUMABLE = ("train.epochs", "train.progress", "train.torch_threads", "train.vector_env", "device")
-# Keys added after runs were saved without them, with the value that matches how those runs
-# behaved (the new default differs), so that resuming an older run does not change its method.
-LEGACY_DEFAULTS = {"caher.fit_demos": True}
 
 
 def load_saved(path: Path) -> DictConfig:
@@ -41,21 +37,24 @@ def load_saved(path: Path) -> DictConfig:
     return OmegaConf.merge(OmegaConf.structured(Config), saved)
 
 
-def resolve(cfg: DictConfig) -> tuple[Config, Path, bool]:
-    """Turn the composed config into a typed ``Config``, its run dir, and whether it resumes."""
+def resolve(cfg: DictConfig, overrides: list[str] | None = None) -> tuple[Config, Path, bool]:
+    """Turn the composed config into a typed ``Config``, its run dir, and whether it resumes. ``overrides``: the
+    command line's ``key=value`` (default: Hydra's, of this job), which a resume checks and applies."""
     if cfg.resume:
         from caher.stacked import find_job, seed_dir
 
         job = find_job(str(cfg.resume))  # a K-seed job (train.seeds_per_process > 1): its first seed's config
         run_dir = Path(job["run_dir"]) if job else Path(cfg.resume)
-        saved = seed_dir(job["run_dir"], job["seeds"][0]) / "config.yaml" if job else run_dir / "config.yaml"
+        saved = seed_dir(job["run_dir"], job["seeds"][0]) / CONFIG_FILE if job else run_dir / CONFIG_FILE
         if not saved.is_file():
-            raise FileNotFoundError(f"resume={cfg.resume}: no config.yaml there; pass the run dir of an earlier caher-train run")
+            raise FileNotFoundError(f"resume={cfg.resume}: no {CONFIG_FILE} there; "
+                                    "pass the run dir of an earlier caher-train run")
         base = load_saved(saved)
-        overrides = HydraConfig.get().overrides.task if HydraConfig.initialized() else []
+        if overrides is None:
+            overrides = HydraConfig.get().overrides.task if HydraConfig.initialized() else []
         from caher.validate import check_resume
 
-        check_resume(base, cfg, overrides, RESUMABLE, cfg.resume)  # before anything is written
+        check_resume(base, cfg, overrides, cfg.resume)  # before anything is written; RESUMABLE keys pass
         for o in overrides:
             key = o.split("=", 1)[0].lstrip("+~")
             if key in RESUMABLE:
@@ -100,7 +99,7 @@ def _hydra_run_dir(resume, run_dir, default) -> str:
 
 OmegaConf.register_new_resolver("caher_run_dir", _hydra_run_dir, replace=True)
 # Hydra's config copy (.hydra/) goes into a new run's dir; a resumed run keeps the one its start wrote.
-OmegaConf.register_new_resolver("caher_hydra_subdir", lambda resume: None if resume else ".hydra", replace=True)
+OmegaConf.register_new_resolver("caher_hydra_subdir", lambda resume: None if resume else HYDRA_DIR, replace=True)
 
 
 @hydra.main(version_base="1.3", config_path="conf", config_name="config")

@@ -16,10 +16,11 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from caher.identity import DEFAULT_TRACKING_URI
 from caher.tracking import redact
 
 OPTIONS = {"trials": "10", "storage": "sqlite:///optuna.db", "study": None, "algo": "td3_caher", "task": "push",
-           "last": "2", "seed": "0", "runs_dir": "runs/tune", "tracking_uri": "sqlite:///mlruns.db"}
+           "last": "2", "seed": "0", "runs_dir": "runs/tune", "tracking_uri": DEFAULT_TRACKING_URI}
 # The defaults of a short run, for a trial's score to arrive in minutes (overridable).
 SHORT = ["train.epochs=3", "train.eval_episodes=20", "train.progress=false"]
 

@@ -12,11 +12,12 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from caher.identity import DEFAULT_TRACKING_URI
 from caher.tracking import sqlite_path
 
 from .paper import MAKE_TARGET
 
-DEFAULT_URI = "sqlite:///mlruns.db"  # caher.config.MlflowConfig.tracking_uri
+DEFAULT_URI = DEFAULT_TRACKING_URI  # the store caher-train and caher-sweep write to when given none
 REPORT_TAG = "caher.report"
 
 # Tidy columns and their types. Run-level columns repeat on every epoch row of the run.

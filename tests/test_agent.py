@@ -11,6 +11,7 @@ from caher.normalizer import Normalizer
 SPEC = EnvSpec("x", 5, 3, 4, 50)
 
 
+@pytest.mark.fast
 def test_td_target_uses_min_of_twin_critics_and_clips():
     r = torch.tensor([-1.0, 0.0, -1.0])
     q = torch.tensor([[-3.0, -1.0, 10.0], [-2.0, -4.0, -60.0]])
@@ -21,6 +22,7 @@ def test_td_target_uses_min_of_twin_critics_and_clips():
     assert td_target(torch.tensor([0.0]), torch.tensor([[5.0]]), 0.98, True).item() == 0.0
 
 
+@pytest.mark.fast
 def test_target_smoothing_noise_is_clipped():
     pi = torch.zeros(100_000, 4)
     a = smoothed_target_action(pi, noise_std=1.0, noise_clip=0.5, gen=torch.Generator().manual_seed(0))
@@ -33,6 +35,7 @@ def test_target_smoothing_noise_is_clipped():
     assert near_edge.max().item() <= 1.0
 
 
+@pytest.mark.fast
 def test_action_loss_gradient_is_2_lambda_pi():
     pi = torch.randn(32, 4, requires_grad=True)
     q = torch.zeros(32)  # no Q-dependence: gradient is the action term alone
@@ -41,6 +44,7 @@ def test_action_loss_gradient_is_2_lambda_pi():
     torch.testing.assert_close(pi.grad, 2 * lam * pi.detach() / pi.numel())
 
 
+@pytest.mark.fast
 def test_twin_critics_are_independent_and_q1_matches():
     c = Critics(8, 4, 32, 3, n=2)
     x, a = torch.randn(16, 8), torch.randn(16, 4)
@@ -72,6 +76,7 @@ def target_of(ag, b):
 
 
 @pytest.mark.parametrize("heads", [(-3.0, -1.0), (-1.0, -3.0)])
+@pytest.mark.fast
 def test_td3_target_takes_the_min_of_the_twin_target_critics(heads):
     """Fujimoto et al. 2018 (clipped double Q): y = r + gamma * min_i Q'_i(s', a~), whichever head is lower."""
     ag = Agent(AgentConfig(), SPEC, torch.device("cpu"))
@@ -84,6 +89,7 @@ def test_td3_target_takes_the_min_of_the_twin_target_critics(heads):
 
 
 @pytest.mark.parametrize("learner", ["td3", "ddpg"])
+@pytest.mark.fast
 def test_target_policy_smoothing_in_td3_only(learner):
     """TD3 smooths the target action, clip(pi'(s') + clip(N(0, 0.2), -0.5, 0.5), -1, 1); DDPG uses pi'(s') itself,
     although agent.target_noise is set (its default) and draws nothing from the agent's generator."""
@@ -106,6 +112,7 @@ def params(*nets):
     return [p.detach().clone() for n in nets for p in n.parameters()]
 
 
+@pytest.mark.fast
 def test_td3_update_delays_actor_and_targets_and_moves_targets_by_tau():
     """Algorithm 1, lines 24-26: the actor and the targets change only every policy_delay = 2 critic updates,
     the targets by theta' <- tau * theta + (1 - tau) * theta' (tau = 0.05)."""
@@ -129,6 +136,7 @@ def test_td3_update_delays_actor_and_targets_and_moves_targets_by_tau():
 
 
 @pytest.mark.parametrize("learner", ["td3", "ddpg"])
+@pytest.mark.fast
 def test_cycle_target_update_moves_targets_once_per_cycle_and_changes_nothing_else(learner):
     """agent.target_update=cycle (the HER code's update_target_net): no polyak step inside the cycle's
     updates, one step at its end, target <- target + tau * (online - target); the online networks' updates
@@ -160,6 +168,7 @@ def test_cycle_target_update_moves_targets_once_per_cycle_and_changes_nothing_el
     assert all(torch.equal(p, q) for p, q in zip(before, params(dl.actor_target, dl.critic_target)))
 
 
+@pytest.mark.fast
 def test_an_unknown_target_update_fails_fast():
     from experiments.train import compose
 
@@ -168,6 +177,7 @@ def test_an_unknown_target_update_fails_fast():
     assert "delayed" in str(e.value.__cause__) and "cycle" in str(e.value.__cause__)
 
 
+@pytest.mark.fast
 def test_ddpg_moves_its_targets_after_every_update():
     ag = Agent(AgentConfig(learner="ddpg", tau=0.05), SPEC, torch.device("cpu"))
     t0 = params(ag.actor_target, ag.critic_target)
@@ -176,11 +186,13 @@ def test_ddpg_moves_its_targets_after_every_update():
         torch.testing.assert_close(t, a + 0.05 * (o - a), rtol=1e-6, atol=1e-9)
 
 
+@pytest.mark.fast
 def test_agent_refuses_a_learner_it_does_not_run():
     with pytest.raises(ValueError, match="agent.learner=ppo.*td3 or ddpg"):
         Agent(AgentConfig(learner="ppo"), SPEC, torch.device("cpu"))
 
 
+@pytest.mark.fast
 def test_ddpg_switch_has_one_critic_and_updates_actor_every_step():
     ag = Agent(AgentConfig(learner="ddpg"), SPEC, torch.device("cpu"))
     assert ag.critic.n == 1
@@ -189,6 +201,7 @@ def test_ddpg_switch_has_one_critic_and_updates_actor_every_step():
     assert "actor_loss" in ag.update(b)
 
 
+@pytest.mark.fast
 def test_normalizer_statistics_and_clip():
     r = np.random.default_rng(0)
     n = Normalizer(3, eps=0.01, clip=5.0)
@@ -233,6 +246,7 @@ def test_bf16_networks_track_fp32_and_keep_fp32_weights_and_outputs():
     assert all(p.dtype == torch.float32 for p in ag.critic.parameters())
 
 
+@pytest.mark.fast
 def test_mlp_runs_like_the_plain_sequential_at_fp32_and_its_hidden_layers_in_bf16():
     """caher.networks.MLP (GAIL's value and discriminator): at fp32 the plain ``mlp`` bit for bit, with the same
     init draws and state-dict keys (earlier GAIL checkpoints load); with bf16 the hidden layers run in bfloat16
@@ -252,6 +266,7 @@ def test_mlp_runs_like_the_plain_sequential_at_fp32_and_its_hidden_layers_in_bf1
     torch.testing.assert_close(y16, plain(x), atol=0.03, rtol=0.03)
 
 
+@pytest.mark.fast
 def test_gail_nets_follow_agent_precision():
     from baselines.gail import PPOAgent
 
@@ -262,6 +277,7 @@ def test_gail_nets_follow_agent_precision():
         assert getattr(nets["fp32"], k).bf16 is False and getattr(nets["bf16"], k).bf16 is True
 
 
+@pytest.mark.fast
 def test_bc_loss_q_filter_keeps_only_demo_actions_the_critic_prefers():
     from caher.agent import bc_loss
 
@@ -276,6 +292,7 @@ def test_bc_loss_q_filter_keeps_only_demo_actions_the_critic_prefers():
     assert bc_loss(torch.zeros(4, 2), a).item() == pytest.approx(2.0)  # no filter
 
 
+@pytest.mark.fast
 def test_agent_bc_term_uses_demo_rows_only():
     ag = Agent(AgentConfig(policy_delay=1), SPEC, torch.device("cpu"), bc_weight=1.0, bc_qfilter=False)
     b = {"obs": torch.randn(8, 5), "goal": torch.randn(8, 3), "action": torch.rand(8, 4) * 2 - 1,

@@ -1,36 +1,33 @@
-"""Bad input fails before training, in one line that names the fix, with exit code 2 and no traceback
-(caher.validate). Hydra's own config errors (unknown key, wrong type) exit 1: see tests/test_train.py."""
+"""Bad input fails before training, in one line that names the fix (caher.validate, caher.trainer.load_demos,
+experiments.train.resolve on resume); Hydra's own config errors (an unknown key or preset, a value of the wrong
+type) fail at compose. Each check is tested in-process; one subprocess per exit-code contract shows how
+caher-train reports them: ours as one line ``caher-train: error: ...``, exit 2, Hydra's with exit 1; neither
+with a traceback. (caher-tune's exit 2: tests/test_tune.py.)"""
 
-import hashlib
-import os
+import re
 import socket
-import subprocess
-import sys
 import time
-from pathlib import Path
 
-import mlflow
 import pytest
+from hydra.errors import ConfigCompositionException
+from omegaconf import OmegaConf
 
-ROOT = Path(__file__).parents[1]
+from caher.identity import CHECKPOINT_FILE, CONFIG_FILE
+from caher.validate import check_tracking, validate
+from experiments.train import compose, resolve
+
 TINY = ["train.epochs=1", "train.episodes_per_epoch=4", "train.updates_per_cycle=5", "train.eval_episodes=2",
         "train.progress=false", "train.torch_threads=1"]
+BASE = ["algo=td3_her", "task=reach", *TINY]
 
 
-def run(module, args, cwd, timeout=300):
-    """``python -m module args`` in ``cwd`` (a tmp dir: a SQLite store's artifacts go to ``./mlruns`` there)."""
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]).rstrip(os.pathsep)}
-    return subprocess.run([sys.executable, "-m", module, *args], capture_output=True, text=True, cwd=cwd, env=env,
-                          timeout=timeout)
+def one_line(e: pytest.ExceptionInfo) -> str:
+    msg = str(e.value)
+    assert "\n" not in msg, msg
+    return msg
 
 
-def assert_refused(p, needle):
-    assert p.returncode == 2, p.stderr[-2000:]
-    assert "Traceback" not in p.stderr, p.stderr[-2000:]
-    lines = [x for x in p.stderr.splitlines() if x.strip()]
-    assert lines and lines[-1].startswith("caher-") and needle in lines[-1], p.stderr[-2000:]
-
-
+# -- values the method cannot run with: caher.validate.validate ------------------------------------------
 BAD = [
     ("demos.ratio=a:b", "demos.ratio='a:b'"),
     ("demos.ratio=0:0", "demos.ratio='0:0' gives a batch no rows: at least one part must be positive"),
@@ -48,108 +45,172 @@ BAD = [
 ]
 
 
-@pytest.fixture(scope="module")
-def refused(request, tmp_path_factory):
-    """The selected BAD commands, three at a time (each one is mostly interpreter start-up): {bad: (process, dir)}."""
-    from concurrent.futures import ThreadPoolExecutor
-
-    selected = {i.callspec.params.get("bad") for i in request.session.items
-                if i.module is request.module and getattr(i, "callspec", None)} - {None}  # other files' "bad" params are lists
-
-    def one(bad):
-        d = tmp_path_factory.mktemp("bad")
-        return bad, (run("experiments.train", ["algo=td3_her", "task=reach", *TINY, bad, f"hydra.run.dir={d}/run",
-                                               f"mlflow.tracking_uri=sqlite:///{d}/mlruns.db"], d), d)
-
-    with ThreadPoolExecutor(3) as pool:
-        return dict(pool.map(one, [b for b, _ in BAD if b in selected]))
-
-
+@pytest.mark.fast
 @pytest.mark.parametrize("bad, needle", BAD)
-def test_bad_value_is_refused_before_training(refused, bad, needle):
-    p, d = refused[bad]
-    assert_refused(p, needle)
-    assert not (d / "mlruns.db").exists() and not (d / "run" / "checkpoint.pt").exists()
+def test_bad_value_is_refused_in_one_line(bad, needle):
+    cfg = compose([*BASE, bad])
+    with pytest.raises(ValueError, match=re.escape(needle)) as e:
+        validate(cfg)
+    one_line(e)
 
 
-@pytest.mark.parametrize("server", ["refusing", "silent"])
-def test_unreachable_tracking_server_fails_fast(tmp_path, server):
-    with socket.socket() as s:  # closed after the test, on failure too
+@pytest.mark.fast
+@pytest.mark.parametrize("algo", ["td3_her", "td3_caher", "ddpg", "ddpgfd", "gail"])
+def test_the_presets_pass(algo):
+    validate(compose([f"algo={algo}", *TINY]))
+
+
+@pytest.mark.fast
+@pytest.mark.parametrize("bad, needle", [
+    ("algo=nope", "Could not find 'algo/nope'"),
+    ("task=nope", "Could not find 'task/nope'"),
+    ("train.epoch=3", "Could not override 'train.epoch'"),  # a typo'd key
+    ("device=gpu", "device=gpu"),  # a value outside the schema's enum
+])
+def test_hydra_refuses_unknown_keys_presets_and_values_at_compose(bad, needle):
+    with pytest.raises(ConfigCompositionException, match=re.escape(needle)):
+        compose([*BASE, bad])
+
+
+# -- demo files: caher.trainer.load_demos ----------------------------------------------------------------
+@pytest.mark.fast
+def test_a_missing_demo_file_is_one_line_naming_how_to_build_it(tmp_path):
+    from caher.trainer import load_demos
+
+    cfg = compose(["algo=td3_caher", "task=push", *TINY, f"demos.path={tmp_path}/nope.npz"])
+    with pytest.raises(FileNotFoundError, match=r"nope\.npz does not exist: build it with `caher-demos") as e:
+        load_demos(cfg, None)  # refused before the env's spec is read
+    one_line(e)
+
+
+@pytest.mark.fast
+def test_demos_of_another_task_are_refused_naming_theirs(demos):
+    from caher.envs import EnvSpec, make_env
+    from caher.trainer import load_demos
+
+    cfg = compose(["algo=td3_caher", "task=pick_and_place", *TINY, f"demos.path={demos}"])
+    env = make_env(cfg.task.env_id)
+    try:
+        with pytest.raises(ValueError, match="was made for FetchPush-v4 but this run uses FetchPickAndPlace-v4: "
+                                             "pass a matching demos.path") as e:
+            load_demos(cfg, EnvSpec.of(env))
+    finally:
+        env.close()
+    one_line(e)
+
+
+# -- the MLflow store: caher.validate.check_tracking -----------------------------------------------------
+@pytest.mark.fast
+def test_a_tracking_server_that_refuses_fails_at_once():
+    with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         uri = f"http://127.0.0.1:{s.getsockname()[1]}"
-        if server == "silent":
-            s.listen(8)  # connections are accepted by the kernel, no reply ever comes
-        else:
-            s.close()  # nothing listens there
+    # closed: nothing listens there
+    t0 = time.monotonic()
+    with pytest.raises(ValueError, match=re.escape(f"mlflow.tracking_uri={uri} does not answer (")) as e:
+        check_tracking(uri)
+    assert "make mlflow-server" in one_line(e) and time.monotonic() - t0 < 10  # no retries: MLflow's take minutes
+
+
+@pytest.mark.fast
+def test_a_silent_tracking_server_fails_after_its_tries():
+    with socket.socket() as s:  # closed after the test, on failure too
+        s.bind(("127.0.0.1", 0))
+        s.listen(8)  # connections are accepted by the kernel, no reply ever comes
+        uri = f"http://127.0.0.1:{s.getsockname()[1]}"
         t0 = time.monotonic()
-        p = run("experiments.train", ["algo=td3_her", "task=reach", *TINY, f"hydra.run.dir={tmp_path}/run",
-                                      f"mlflow.tracking_uri={uri}"], tmp_path)
-    assert_refused(p, f"mlflow.tracking_uri={uri} does not answer")
-    assert "make mlflow-server" in p.stderr
-    assert time.monotonic() - t0 < 90  # MLflow's own client would retry for minutes
+        with pytest.raises(ValueError, match=re.escape(f"mlflow.tracking_uri={uri} does not answer within 2 x 0.2 s")):
+            check_tracking(uri, timeout=0.2, tries=2)
+    assert 0.4 <= time.monotonic() - t0 < 10
 
 
+@pytest.mark.fast
+def test_an_sqlite_store_in_a_missing_folder_is_refused(tmp_path):
+    with pytest.raises(ValueError, match=re.escape(f"folder {tmp_path}/no does not exist: create it")):
+        check_tracking(f"sqlite:///{tmp_path}/no/mlruns.db")
+    check_tracking(f"sqlite:///{tmp_path}/mlruns.db")  # the folder is there: MLflow creates the file
+
+
+@pytest.mark.fast
 @pytest.mark.parametrize("bad, needle", [("agent.policy_delay=0", "agent.policy_delay=0 must be at least 1"),
                                          ("tracking_uri=http://127.0.0.1:9", "does not answer")])
 def test_tune_refuses_bad_input_before_any_trial(tmp_path, bad, needle):
-    p = run("experiments.tune", ["trials=1", "task=reach", f"storage=sqlite:///{tmp_path}/optuna.db", "demos.count=0", *TINY,
-                                 f"runs_dir={tmp_path}/runs", f"tracking_uri=sqlite:///{tmp_path}/mlruns.db", bad], tmp_path)
-    assert_refused(p, needle)
+    from experiments.tune import TuneError, tune
+
+    with pytest.raises(TuneError, match=re.escape(needle)):
+        tune(["trials=1", "task=reach", f"storage=sqlite:///{tmp_path}/optuna.db", "demos.count=0", *TINY,
+              f"runs_dir={tmp_path}/runs", f"tracking_uri=sqlite:///{tmp_path}/mlruns.db", bad])
     assert not (tmp_path / "optuna.db").exists()
 
 
-# -- resume ------------------------------------------------------------------------------------
-@pytest.fixture(scope="module")
-def earlier_run(tmp_path_factory):
-    """One finished tiny run: its dir, its store, and what must survive a refused resume."""
-    d = tmp_path_factory.mktemp("earlier")
-    store = f"sqlite:///{d}/mlruns.db"
-    p = run("experiments.train", ["algo=td3_her", "task=reach", *TINY, f"hydra.run.dir={d}/run",
-                                  f"mlflow.tracking_uri={store}"], d)
-    assert p.returncode == 0, p.stderr[-3000:]
-    return d / "run", store, snapshot(d / "run", store)
+# -- resume: experiments.train.resolve, then validate, as caher-train runs them ---------------------------
+@pytest.fixture
+def saved_run(tmp_path):
+    """A run dir as resume reads it: the config.yaml that caher.trainer writes (td3_her on reach, seed 0)."""
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / CONFIG_FILE).write_text(OmegaConf.to_yaml(OmegaConf.structured(compose([*BASE, f"run_dir={run}"]))))
+    return run
 
 
-def snapshot(run_dir: Path, store: str) -> dict:
-    mlflow.set_tracking_uri(store)
-    client = mlflow.tracking.MlflowClient()
-    (r,) = mlflow.search_runs(experiment_names=["caher"], output_format="list")
-    metrics = {k: sorted((m.step, m.value, m.timestamp) for m in client.get_metric_history(r.info.run_id, k))
-               for k in r.data.metrics}
-    files = {f.name: hashlib.sha256(f.read_bytes()).hexdigest() for f in sorted(run_dir.glob("*.pt*"))}
-    assert "checkpoint.pt" in files and "policy.pt" in files
-    return {"run": (r.info.run_id, r.info.status), "metrics": metrics, "files": files}
+def resume(run_dir, *overrides):
+    """The config of ``caher-train resume=<run_dir> overrides...``, checked as caher-train checks it."""
+    args = [f"resume={run_dir}", *overrides]
+    config, _, resumed = resolve(OmegaConf.structured(compose(args)), args)
+    assert resumed
+    validate(config)
+    return config
 
 
+@pytest.mark.fast
 @pytest.mark.parametrize("override, needle", [
     ("agent.tau=0.1", "agent.tau=0.1 conflicts with the run's saved agent.tau=0.05: drop the override or start a new run"),
     ("task=push", "task=push conflicts with the run's saved task=reach: drop the override or start a new run"),
     ("seed=3", "seed=3 conflicts with the run's saved seed=0: drop the override or start a new run"),
     ("train.epochs=0", "train.epochs=0 must be at least 1"),  # a resumable key, still validated
 ])
-def test_resume_with_conflicting_override_is_refused_and_the_run_is_intact(tmp_path, earlier_run, override, needle):
-    run_dir, store, before = earlier_run
-    p = run("experiments.train", [f"resume={run_dir}", override, f"hydra.run.dir={tmp_path}/h",
-                                  f"mlflow.tracking_uri={store}"], tmp_path)
-    assert_refused(p, needle)
-    assert snapshot(run_dir, store) == before
+def test_resume_with_a_conflicting_override_is_refused(saved_run, override, needle):
+    with pytest.raises(ValueError, match=re.escape(needle)) as e:
+        resume(saved_run, override)
+    one_line(e)
 
 
-def test_resume_dir_that_is_not_a_run_is_refused(tmp_path, earlier_run):
-    run_dir, store, before = earlier_run
+@pytest.mark.fast
+def test_resume_dir_that_is_not_a_run_is_refused(tmp_path):
     (tmp_path / "empty").mkdir()
-    p = run("experiments.train", [f"resume={tmp_path}/empty", "train.epochs=2", f"hydra.run.dir={tmp_path}/h"], tmp_path)
-    assert_refused(p, "no config.yaml there and no seed dirs of a K-seed job")
-    assert snapshot(run_dir, store) == before
+    with pytest.raises(FileNotFoundError, match="no config.yaml there and no seed dirs of a K-seed job"):
+        resume(tmp_path / "empty", "train.epochs=2")
 
 
-def test_resume_with_same_values_and_resumable_keys_still_works(tmp_path, earlier_run):
-    """The conflict check must not refuse what resume allows: same values, RESUMABLE keys."""
-    run_dir, store, before = earlier_run
-    # same values as saved, and RESUMABLE keys with new values (the run has its epoch: nothing to train)
-    p = run("experiments.train", [f"resume={run_dir}", "algo=td3_her", "task=reach", "agent.tau=0.05", "train.epochs=1",
-                                  "train.progress=true", "train.torch_threads=2", "device=cpu", "train.vector_env=inline",
-                                  f"hydra.run.dir={tmp_path}/h", f"mlflow.tracking_uri={store}"], run_dir.parent)
-    assert p.returncode == 0, p.stderr[-3000:]
-    after = snapshot(run_dir, store)
-    assert after == before  # nothing to do: no epoch run, nothing logged twice
+@pytest.mark.fast
+def test_resume_takes_the_saved_config_with_same_values_and_resumable_keys(saved_run):
+    """The conflict check must not refuse what resume allows: values equal to the saved ones, and the
+    RESUMABLE keys (caher.identity), which resume applies; everything else is the run's saved config."""
+    cfg = resume(saved_run, "algo=td3_her", "task=reach", "agent.tau=0.05", "train.epochs=3", "train.progress=true",
+                 "train.torch_threads=2", "device=cpu", "train.vector_env=inline")
+    assert (cfg.train.epochs, cfg.train.progress, cfg.train.torch_threads, cfg.device, cfg.train.vector_env) == \
+        (3, True, 2, "cpu", "inline")
+    alone = resume(saved_run, "train.epochs=2")  # the composed defaults (td3_caher on push) do not leak in
+    assert (alone.algo, alone.task.name, alone.train.episodes_per_epoch, alone.agent.tau) == ("td3_her", "reach", 4, 0.05)
+    assert alone.resume == alone.run_dir == str(saved_run)
+
+
+# -- how caher-train reports them: one subprocess per exit code -------------------------------------------
+@pytest.mark.fast  # exits before training: start-up and one check
+def test_caher_train_prints_a_refusal_as_one_line_with_exit_2_and_writes_nothing(tmp_path, run_python):
+    p = run_python("-m", "experiments.train", *BASE, "agent.policy_delay=0", f"hydra.run.dir={tmp_path}/run",
+                   f"mlflow.tracking_uri=sqlite:///{tmp_path}/mlruns.db", cwd=tmp_path, timeout=300)
+    assert p.returncode == 2, p.stderr[-2000:]
+    assert "Traceback" not in p.stderr, p.stderr[-2000:]
+    lines = [x for x in p.stderr.splitlines() if x.strip()]
+    assert lines[-1] == "caher-train: error: agent.policy_delay=0 must be at least 1: use 1 (actor updated with every " \
+                        "critic update) or TD3's 2", p.stderr[-2000:]
+    assert not (tmp_path / "mlruns.db").exists() and not (tmp_path / "run" / CHECKPOINT_FILE).exists()
+
+
+def test_caher_train_leaves_a_typo_in_a_key_to_hydra_exit_1(tmp_path, run_python):
+    p = run_python("-m", "experiments.train", *BASE, "train.epoch=3", f"hydra.run.dir={tmp_path}/run",
+                   f"mlflow.tracking_uri=sqlite:///{tmp_path}/mlruns.db", cwd=tmp_path, timeout=300)
+    assert p.returncode == 1, p.stderr[-2000:]
+    assert "Could not override 'train.epoch'" in p.stderr and "Traceback" not in p.stderr, p.stderr[-2000:]
+    assert not (tmp_path / "mlruns.db").exists()

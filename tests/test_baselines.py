@@ -166,6 +166,7 @@ def test_cli_ddpgfd_logs_to_mlflow_and_bad_extra_key_is_one_line(tmp_path, demo_
 # Presets say what they run (docs/presets.md)
 
 
+@pytest.mark.fast
 def test_td3_caher_explores_with_gaussian_noise_only():
     """Algorithm 1, line 12: a ~ pi(s||g) + N(0, sigma); no uniformly random actions (random_eps)."""
     for algo in ("td3_caher", "td3_caher_bc"):
@@ -181,6 +182,7 @@ def test_td3_caher_explores_with_gaussian_noise_only():
     assert np.std(noise) == pytest.approx(0.2, rel=0.05) and np.abs(noise).max() < 1.2
 
 
+@pytest.mark.fast
 def test_td3_ablation_presets_differ_from_td3_caher_only_by_the_named_switches():
     """td3_her < td3_her_demos < td3_caher: each differs from the next by the switches its header names."""
     from omegaconf import OmegaConf
@@ -198,6 +200,7 @@ def test_td3_ablation_presets_differ_from_td3_caher_only_by_the_named_switches()
 
 
 @pytest.mark.parametrize("algo", ["ddpg", "ddpg_her"])
+@pytest.mark.fast
 def test_ddpg_presets_use_the_her_code_defaults(algo):
     """openai/baselines her, experiment/config.py: action_l2 1, random_eps 0.3, noise_eps 0.2, polyak 0.95,
     norm eps 0.01 / clip 5, clip_obs 200, returns clipped, lr 1e-3, batch 256, gamma 1 - 1/T."""
@@ -232,6 +235,7 @@ def random_episodes(n, rng, T=5, spec=SPEC):
 
 
 @pytest.mark.parametrize("algo, relabels", [("ddpg", False), ("ddpg_her", True), ("ddpgfd", False)])
+@pytest.mark.fast
 def test_only_her_presets_relabel_goals(algo, relabels, rng, demo_files):
     cfg = compose([f"algo={algo}", "demos.count=0", "mlflow.enabled=false"])
     algo_ = (DDPGfD if cfg.impl == "ddpgfd" else OffPolicy)(cfg, SPEC, dist_reward, torch.device("cpu"))
@@ -257,6 +261,7 @@ def make_per(rng, n_demo=4, n_agent=4, **kw):
     return rep
 
 
+@pytest.mark.fast
 def test_sum_tree_samples_proportionally(rng):
     t = SumTree(6)
     t.update(np.arange(6), np.array([1.0, 0.0, 3.0, 0.0, 0.0, 4.0]))
@@ -267,6 +272,7 @@ def test_sum_tree_samples_proportionally(rng):
     assert t.total == 5.0 and 2 not in t.find(rng.random(1000) * t.total)
 
 
+@pytest.mark.fast
 def test_demo_transitions_keep_higher_priority_at_equal_td_error(rng):
     rep = make_per(rng)
     b = rep.sample(64, rng)
@@ -297,6 +303,7 @@ def test_demo_transitions_keep_higher_priority_at_equal_td_error(rng):
     assert rep.tree.leaves[rep.n_demo + slots[0] * 5] == pytest.approx(1.251 ** 0.5)
 
 
+@pytest.mark.fast
 def test_priority_adds_lambda_3_times_the_squared_action_gradient(rng):
     """Vecerik et al. sec. IV: p_i = delta_i^2 + lambda_3 |grad_a Q(s_i, a_i)|^2 + eps + eps_D."""
     rep = make_per(rng, lambda_3=0.5)
@@ -310,6 +317,7 @@ def test_priority_adds_lambda_3_times_the_squared_action_gradient(rng):
         rep.after_update(b, {"td_error": torch.tensor(td)})
 
 
+@pytest.mark.fast
 def test_n_step_agent_reports_the_critics_action_gradient_at_the_stored_action(rng):
     ag = NStepAgent(AgentConfig(learner="ddpg"), SPEC, torch.device("cpu"))
     ag.lambda_3 = 1.0
@@ -343,6 +351,7 @@ def hand_made_store():
     return st
 
 
+@pytest.mark.fast
 def test_n_step_fields_on_hand_made_episode():
     st = hand_made_store()
     t = np.arange(5)
@@ -362,6 +371,7 @@ def test_n_step_fields_on_hand_made_episode():
     np.testing.assert_allclose(b["n_discount"], f["n_discount"][b["t"]], rtol=1e-6)
 
 
+@pytest.mark.fast
 def test_n_step_returns_of_relabelled_transitions_by_hand():
     """DDPGfD + HER with lambda_h = 0.5: the n-step return of a relabelled transition sums the hindsight rewards
     lambda_h * r(s_{t+k+1}, g^h) of the SAME hindsight goal (eq. 12), a real one the real rewards; the critic
@@ -405,6 +415,7 @@ def test_n_step_returns_of_relabelled_transitions_by_hand():
     assert loss.item() == pytest.approx(np.mean(y1**2 + yn**2), rel=1e-6)
 
 
+@pytest.mark.fast
 def test_n_step_critic_loss_is_one_step_plus_lambda_n_step(rng):
     ag = NStepAgent(AgentConfig(learner="ddpg"), SPEC, torch.device("cpu"))
     B = 16
@@ -424,6 +435,7 @@ def test_n_step_critic_loss_is_one_step_plus_lambda_n_step(rng):
     assert aux["td_error"].shape == (B,)
 
 
+@pytest.mark.fast
 def test_ddpgfd_priorities_survive_a_weights_only_checkpoint(rng, demo_files, tmp_path):
     cfg = compose(["algo=ddpgfd", "demos.count=0", "mlflow.enabled=false", "train.updates_per_cycle=2"])
     a = DDPGfD(cfg, SPEC, dist_reward, torch.device("cpu"), demos=random_episodes(3, rng))
@@ -461,6 +473,7 @@ def test_ddpgfd_updates_leave_no_denormal_weights(rng):
     assert flush_denormals_([x]) == 2 and x.tolist() == [0.0, 0.0, pytest.approx(1e-37), 0.0, 1.0]
 
 
+@pytest.mark.fast
 def test_ddpgfd_rejects_unknown_extra_key_naming_valid_ones():
     cfg = compose(["algo=ddpgfd", "demos.count=0", "+extra.bogus=1"])
     with pytest.raises(ValueError, match=r"extra\.bogus.*extra\.n_step"):
@@ -511,6 +524,7 @@ HAND_LOGITS = [-2.0, 0.0, 0.5, 3.0, 30.0]
 HAND_REWARDS = [0.1269280, 0.6931472, 0.9740770, 3.0485874, 30.0]
 
 
+@pytest.mark.fast
 def test_gail_reward_is_minus_log_one_minus_d_on_hand_values(gail_push):
     """Ho & Ermon's reward with D = P(demo), r = -log(1 - D(x, a)): the pure function, and GAIL.reward through
     a discriminator whose logit is known (output layer zeroed, bias l)."""
@@ -529,6 +543,7 @@ def test_gail_reward_is_minus_log_one_minus_d_on_hand_values(gail_push):
         g.agent.disc = disc
 
 
+@pytest.mark.fast
 def test_gail_acts_by_gaussian_around_the_tanh_actor_and_keeps_raw_samples(gail_push):
     g, spec = gail_push
     r = np.random.default_rng(1)
@@ -543,6 +558,7 @@ def test_gail_acts_by_gaussian_around_the_tanh_actor_and_keeps_raw_samples(gail_
     assert np.std(raw - mean) == pytest.approx(g.opts["init_std"], rel=0.05)
 
 
+@pytest.mark.fast
 def test_gail_observe_fails_loudly_when_raw_actions_do_not_match(gail_push):
     g, spec = gail_push
     r = np.random.default_rng(2)
@@ -569,6 +585,7 @@ def test_gail_observe_fails_loudly_when_raw_actions_do_not_match(gail_push):
     assert g._pending == []
 
 
+@pytest.mark.fast
 def test_gail_goal_normaliser_sees_desired_goals_only(gail_push, demo_files):
     """No relabelling in GAIL, so its goal inputs (and statistics) are desired goals only."""
     from caher import demos
@@ -580,6 +597,7 @@ def test_gail_goal_normaliser_sees_desired_goals_only(gail_push, demo_files):
     np.testing.assert_allclose(fresh.agent.g_norm.mean, eps["desired_goal"].reshape(-1, 3).mean(0), rtol=1e-5)
 
 
+@pytest.mark.fast
 def test_gae_on_hand_made_rewards():
     adv, ret = gae(torch.tensor([[1.0, 1.0]]), torch.tensor([[0.5, 0.0]]), torch.tensor([2.0]), gamma=0.5, lam=1.0)
     # t=1: 1 + 0.5*2 - 0 = 2;  t=0: delta 1 + 0.5*0 - 0.5 = 0.5, + 0.5*2 = 1.5
@@ -587,6 +605,7 @@ def test_gae_on_hand_made_rewards():
     torch.testing.assert_close(ret, torch.tensor([[2.0, 2.0]]))
 
 
+@pytest.mark.fast
 def test_gail_needs_demos():
     cfg = compose(["algo=gail", "demos.count=0"])
     with pytest.raises(ValueError, match="demos"):

@@ -10,6 +10,8 @@ import torch
 from caher import checkpoint
 from caher.checkpoint import CheckpointError
 
+pytestmark = pytest.mark.fast  # make test-fast
+
 
 def state(i: int) -> dict:
     return {"format": "caher-ckpt-v1", "epoch": i, "w": torch.full((64, 64), float(i)), "rng": [i, (1, 2)]}

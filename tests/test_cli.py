@@ -25,6 +25,7 @@ def caher_sweep(*args: str, cwd: Path = ROOT, timeout: int = 120) -> subprocess.
 
 
 # -- caher-sweep --help, make help ---------------------------------------------------------------
+@pytest.mark.fast
 def test_help_describes_every_option_and_lists_the_experiments_and_profiles():
     p = caher_sweep("--help")
     assert p.returncode == 0 and p.stderr == "", p.stderr
@@ -44,11 +45,13 @@ def test_help_describes_every_option_and_lists_the_experiments_and_profiles():
     assert bare.returncode == 2 and bare.stdout == "" and bare.stderr.strip() == text.strip()
 
 
+@pytest.mark.fast
 def test_every_option_has_a_help_line():
     assert set(sweep.HELP) == set(sweep.OPTIONS)
     assert all(shown and len(text) > 10 for shown, text in sweep.HELP.values())
 
 
+@pytest.mark.fast
 def test_make_help_lists_every_target():
     text = (ROOT / "Makefile").read_text().replace("\\\n", " ")
     targets = {t for line in text.splitlines() if line.startswith(".PHONY:") for t in line.split(":", 1)[1].split()}
@@ -63,6 +66,7 @@ def test_make_help_lists_every_target():
 # -- the plan ------------------------------------------------------------------------------------
 @pytest.mark.parametrize("seconds, text", [(40, "about 40 s"), (90, "about 1.5 min"), (40 * 60, "about 40 min"),
                                            (7.8 * 3600, "about 7.8 h"), (11207 * 60, "about 7.8 days")])
+@pytest.mark.fast
 def test_durations_read_as_people_say_them(seconds, text):
     assert sweep.duration(seconds) == text
     assert sweep.duration(seconds, about=False) == text.removeprefix("about ")
@@ -89,6 +93,7 @@ def test_the_plan_says_seeds_in_words_the_demo_sets_it_builds_first_and_where_th
     assert "first builds" not in out and f"demo sets: the 2 it needs are in {data}" in out
 
 
+@pytest.mark.fast
 def test_a_missing_small_standard_set_names_the_2000_set_it_is_cut_from(tmp_path):
     ds = sweep.DemoSet("push", "low", 200, tmp_path / "demos" / "push-low-200-seed0.npz")
     names = [p.name for p in ds.files_to_build()]
@@ -98,6 +103,7 @@ def test_a_missing_small_standard_set_names_the_2000_set_it_is_cut_from(tmp_path
     assert ds.files_to_build() == [ds.path]
 
 
+@pytest.mark.fast
 def test_relative_paths_are_made_absolute_against_the_folder_caher_sweep_runs_in(tmp_path, monkeypatch):
     monkeypatch.delenv("CAHER_DATA", raising=False)
     o = {"data_dir": None, "runs_dir": "r/../runs", "tracking_uri": "sqlite:///db/m.db"}
@@ -120,6 +126,7 @@ def test_relative_paths_are_made_absolute_against_the_folder_caher_sweep_runs_in
     ("postgresql://u:p@h:5433/db", "postgresql://u:p@h:5433/db"),
     ("databricks", "databricks"),
 ])
+@pytest.mark.fast
 def test_absolute_uri_changes_only_relative_file_stores(tmp_path, uri, want):
     assert tracking.absolute_uri(uri, tmp_path) == want.format(cwd=tmp_path)
 
@@ -142,6 +149,7 @@ def test_every_run_of_the_paper_plan_has_its_own_name(tmp_path):
     assert len(runs) == 235 and len(set(names)) == 235
 
 
+@pytest.mark.fast
 def test_one_set_of_tags_all_caher(tmp_path):
     from experiments.train import compose
 
@@ -153,6 +161,7 @@ def test_one_set_of_tags_all_caher(tmp_path):
     assert "caher.env_id" not in tracking.run_tags(cfg)
 
 
+@pytest.mark.fast
 def test_a_new_experiment_gets_the_runs_view_and_a_view_saved_over_it_is_kept(tmp_path):
     uri = f"sqlite:///{tmp_path}/m.db"
     client = mlflow.tracking.MlflowClient(uri)

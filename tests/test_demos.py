@@ -46,6 +46,7 @@ def test_preset_success_rate(task, quality):
         assert eps["action"].shape[1] == 50
 
 
+@pytest.mark.fast
 def test_reach_expert():
     hi, _ = generate("reach", "high", 20, seed=0)
     lo, _ = generate("reach", "low", 20, seed=0)
@@ -53,6 +54,7 @@ def test_reach_expert():
     assert lo["success"].mean() < hi["success"].mean()
 
 
+@pytest.mark.fast
 def test_expert_is_batched_and_clipped():
     ex = make_expert("FetchPush-v4", "low")
     ex.reset(np.random.default_rng(0), k=3)
@@ -65,6 +67,7 @@ def test_expert_is_batched_and_clipped():
         ex(obs[:2], obs[:2, 3:6], obs[:2, 3:6])
 
 
+@pytest.mark.fast
 def test_round_trip_exact(small):
     path, eps, meta = small
     eps2, meta2 = load(path)
@@ -85,6 +88,7 @@ def test_round_trip_exact(small):
     assert set(meta["versions"]) >= {"gymnasium", "gymnasium_robotics", "mujoco", "numpy"}
 
 
+@pytest.mark.fast
 def test_same_seed_same_bytes(tmp_path, small):
     path, _, _ = small
     # Same seed, a different batching: byte-identical file.
@@ -98,6 +102,7 @@ def test_same_seed_same_bytes(tmp_path, small):
     assert not list(tmp_path.glob("*.tmp"))  # atomic write leaves nothing behind
 
 
+@pytest.mark.fast
 def test_replay_reproduces_achieved_goals(small):
     _, eps, _ = small
     env = make_env("FetchPickAndPlace-v4")
@@ -113,6 +118,7 @@ def test_replay_reproduces_achieved_goals(small):
     env.close()
 
 
+@pytest.mark.fast
 def test_env_spec_mismatch(small):
     path, _, _ = small
     load(path, EnvSpec("FetchPickAndPlace-v4", 25, 3, 4, 50))  # matching: fine
@@ -127,6 +133,7 @@ def test_env_spec_mismatch(small):
         load(path, EnvSpec("FetchPickAndPlace-v4", 25, 3, 4, 100))
 
 
+@pytest.mark.fast
 def test_corrupt_truncated_and_missing(tmp_path, small):
     path, eps, meta = small
     data = path.read_bytes()
@@ -164,6 +171,7 @@ def test_corrupt_truncated_and_missing(tmp_path, small):
     assert isinstance(e.value, ValueError)
 
 
+@pytest.mark.fast
 def test_subset_deterministic_and_nested(small):
     _, eps, _ = small
     a, b = subset(eps, 5, seed=1), subset(eps, 5, seed=1)
@@ -176,6 +184,7 @@ def test_subset_deterministic_and_nested(small):
         subset(eps, 9, seed=1)
 
 
+@pytest.mark.fast
 def test_ensure_standard_builds_once(tmp_path, monkeypatch, small):
     _, eps, meta = small
     calls = []
@@ -219,6 +228,7 @@ def test_ensure_standard_builds_once(tmp_path, monkeypatch, small):
         ensure_standard(tmp_path, "pick_and_place", "low", 2000)
 
 
+@pytest.mark.fast
 def test_cli(tmp_path, capsys):
     out = tmp_path / "cli.npz"
     assert cli_main(["task=push", "quality=high", "count=4", "seed=0", f"out={out}", "progress=false"]) == 0

@@ -10,6 +10,8 @@ from caher.density import (CuriosityPrioritiser, complementary_ranks, joint_rank
                            trajectory_features)
 from caher.envs import EnvSpec
 
+pytestmark = pytest.mark.fast  # make test-fast
+
 
 def test_rank_probabilities_sum_to_one_follow_rank_and_keep_common_positive():
     logp = np.array([-1.0, -5.0, -3.0, -3.0, 2.0])

@@ -19,6 +19,7 @@ def scripted(actions):
 
 
 @pytest.mark.parametrize("mode", ["sync", "async"])
+@pytest.mark.fast
 def test_vector_rollout_equals_inline_rollout(mode):
     acts = np.random.default_rng(0).uniform(-1, 1, (50, 3, 4)).astype(np.float32)
     ref = EpisodeBatch("FetchPush-v4", 2).rollout(scripted(acts), [11, 12], record=True)
@@ -36,6 +37,7 @@ def test_vector_rollout_equals_inline_rollout(mode):
         venv.close()
 
 
+@pytest.mark.fast
 def test_vector_mode_resolution_and_bad_mode():
     assert resolve_vector_mode("auto", 1) == "inline"
     assert resolve_vector_mode("sync", 4) == "sync"
@@ -63,6 +65,7 @@ def test_collection_backend_does_not_change_a_run(tmp_path):
     assert curves[0] == curves[1] == curves[2]
 
 
+@pytest.mark.fast
 def test_numpy_collection_policy_matches_the_torch_actor_and_explores_per_episode():
     import torch
 
@@ -88,6 +91,7 @@ def test_numpy_collection_policy_matches_the_torch_actor_and_explores_per_episod
     np.testing.assert_array_equal(a[2:3], b)
 
 
+@pytest.mark.fast
 def test_the_exploration_rule_draws_noise_then_uniform_then_coin_per_row():
     """caher.collect.explore, the one exploration rule (training's, and OffPolicy.act's): row i draws from its
     generator standard_normal(d), uniform(-1, 1, d), random() in this order, and takes the uniform action when
@@ -125,6 +129,7 @@ def test_the_exploration_rule_draws_noise_then_uniform_then_coin_per_row():
         algo.act(obs, None, goal, explore=True)
 
 
+@pytest.mark.fast
 def test_process_workers_return_inline_arrays_in_seed_order():
     import torch
 

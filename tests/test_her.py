@@ -1,8 +1,11 @@
 import numpy as np
+import pytest
 
 from caher.buffers import EpisodeStore, Replay, sample_transitions, split_batch
 from caher.envs import EnvSpec, EpisodeBatch, reward_fn
 from caher.her import future_indices, hindsight_rewards
+
+pytestmark = pytest.mark.fast  # make test-fast
 
 
 def random_episodes(batch, n, seed=0):

@@ -1,5 +1,6 @@
 """A short learning check: TD3+HER solves FetchReach in a few reduced epochs."""
 
+import pytest
 from omegaconf import OmegaConf
 
 from caher.config import Config
@@ -19,6 +20,7 @@ def test_td3_her_learns_reach(tmp_path):
     assert max(curve) >= 0.9, curve
 
 
+@pytest.mark.fast
 def test_thread_tuner_tries_each_option_then_uses_fastest_and_reprobes():
     from caher.trainer import ThreadTuner
 
@@ -52,6 +54,7 @@ def test_thread_count_does_not_change_results(tmp_path):
     assert curves[0] == curves[1]
 
 
+@pytest.mark.fast
 def test_success_rate_is_exact_for_thresholds():
     import numpy as np
 

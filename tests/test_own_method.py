@@ -77,6 +77,7 @@ def test_a_users_preset_and_class_run_in_table1s_grid_and_show_in_the_report_in_
     assert any(e.kind == "figure" and e.files for e in report.entries)
 
 
+@pytest.mark.fast
 def test_an_unknown_impl_names_the_registry_way_in(tmp_path):
     from caher.validate import validate
     from experiments.train import compose

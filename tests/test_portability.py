@@ -3,7 +3,6 @@ one line elsewhere; a sweep's report reads the store the sweep wrote to."""
 
 import os
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -35,6 +34,7 @@ def bf16_config(device="cpu") -> Config:
     return cfg
 
 
+@pytest.mark.fast
 def test_bf16_units_are_read_from_the_cpu_flags_and_capped_kernels_count_as_none(cpu, monkeypatch):
     cpu(AVX2_ONLY)
     assert not hardware.has_bf16_units()
@@ -47,11 +47,13 @@ def test_bf16_units_are_read_from_the_cpu_flags_and_capped_kernels_count_as_none
     assert not hardware.has_bf16_units()
 
 
+@pytest.mark.fast
 def test_real_cpu_is_described_in_one_line():
     line = hardware.describe()
     assert hardware.cpu_model() in line and f"{os.cpu_count()} cores" in line and "\n" not in line
 
 
+@pytest.mark.fast
 def test_bf16_on_a_cpu_without_units_is_refused_naming_the_slowdown_and_fp32(cpu):
     cpu(AVX2_ONLY)
     with pytest.raises(ValueError) as e:
@@ -64,33 +66,33 @@ def test_bf16_on_a_cpu_without_units_is_refused_naming_the_slowdown_and_fp32(cpu
     check_hardware(bf16_config())  # a CPU with AMX-BF16 may
 
 
-def run(module, args, cwd, flags, timeout=300):
-    env = {**os.environ, "CAHER_CPU_FLAGS": flags,
-           "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]).rstrip(os.pathsep)}
-    for v in CAPS:
-        env.pop(v, None)
-    return subprocess.run([sys.executable, "-m", module, *args], capture_output=True, text=True, cwd=cwd, env=env,
-                          timeout=timeout)
+@pytest.fixture
+def run_on(run_python):
+    """``run_on(flags, module, *args, cwd=...)``: ``python -m module`` on a CPU with these flags (CAHER_CPU_FLAGS),
+    no kernel caps from this environment."""
+    def run(flags, module, *args, cwd):
+        env = {"CAHER_CPU_FLAGS": flags, **dict.fromkeys(CAPS)}  # None: unset
+        return run_python("-m", module, *args, cwd=cwd, env=env, timeout=300)
+    return run
 
 
-def test_caher_train_refuses_bf16_without_units_in_one_line_exit_2_and_writes_nothing(tmp_path):
-    p = run("experiments.train", ["algo=td3_her", "task=push", "agent.precision=bf16", "train.epochs=1",
-                                  f"run_dir={tmp_path / 'run'}", f"mlflow.tracking_uri=sqlite:///{tmp_path}/m.db"],
-            tmp_path, AVX2_ONLY)
+def test_caher_train_refuses_bf16_without_units_in_one_line_exit_2_and_writes_nothing(tmp_path, run_on):
+    p = run_on(AVX2_ONLY, "experiments.train", "algo=td3_her", "task=push", "agent.precision=bf16", "train.epochs=1",
+               f"run_dir={tmp_path / 'run'}", f"mlflow.tracking_uri=sqlite:///{tmp_path}/m.db", cwd=tmp_path)
     assert p.returncode == 2 and "Traceback" not in p.stderr, p.stderr[-2000:]
     last = [x for x in p.stderr.splitlines() if x.strip()][-1]
     assert last.startswith("caher-train: error: agent.precision=bf16") and "agent.precision=fp32" in last
     assert not (tmp_path / "m.db").exists() and not list((tmp_path / "run").glob("*.pt"))
 
 
-def test_sweep_refuses_bf16_before_anything_starts_and_fp32_plans(tmp_path):
-    p = run("experiments.sweep", ["table1", "profile=smoke", "precision=bf16", f"runs_dir={tmp_path}/runs",
-                                  f"tracking_uri=sqlite:///{tmp_path}/m.db"], tmp_path, AVX2_ONLY)
+def test_sweep_refuses_bf16_before_anything_starts_and_fp32_plans(tmp_path, run_on):
+    p = run_on(AVX2_ONLY, "experiments.sweep", "table1", "profile=smoke", "precision=bf16", f"runs_dir={tmp_path}/runs",
+               f"tracking_uri=sqlite:///{tmp_path}/m.db", cwd=tmp_path)
     assert p.returncode == 2 and "Traceback" not in p.stderr, p.stderr[-2000:]
     assert "10 runs ask for bf16" in p.stderr and "precision=fp32" in p.stderr
     assert not (tmp_path / "m.db").exists() and not (tmp_path / "runs").exists()
-    p = run("experiments.sweep", ["table1", "profile=smoke", "precision=bf16", "dry_run=true",
-                                  f"runs_dir={tmp_path}/runs"], tmp_path, AMX)
+    p = run_on(AMX, "experiments.sweep", "table1", "profile=smoke", "precision=bf16", "dry_run=true",
+               f"runs_dir={tmp_path}/runs", cwd=tmp_path)
     assert p.returncode == 0, p.stderr[-2000:]  # with bf16 units the same sweep is planned
 
 
@@ -103,6 +105,7 @@ def make_n(*args) -> str:
 
 
 @pytest.mark.skipif(subprocess.run(["which", "make"], capture_output=True).returncode != 0, reason="no make")
+@pytest.mark.fast
 def test_a_sweep_targets_report_reads_the_store_the_sweep_wrote_to():
     out = make_n("reproduce-table1", "PROFILE=smoke", "ARGS=tracking_uri=sqlite:////tmp/other.db only=ddpg")
     sweep = next(x for x in out.splitlines() if "caher-sweep table1" in x)
@@ -115,6 +118,7 @@ def test_a_sweep_targets_report_reads_the_store_the_sweep_wrote_to():
     assert "--tracking-uri" not in report  # the default store, as the sweep's
 
 
+@pytest.mark.fast
 def test_the_plan_scales_the_profiles_epoch_times_to_the_machine_it_runs_on():
     from experiments.sweep import epoch_seconds, estimate_basis
 
@@ -131,6 +135,7 @@ def test_the_plan_scales_the_profiles_epoch_times_to_the_machine_it_runs_on():
     assert "not recorded" in estimate_basis({}, slow)
 
 
+@pytest.mark.fast
 def test_the_probe_measures_updates_and_env_steps_here():
     from experiments.probe import probe
 

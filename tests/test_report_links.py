@@ -9,6 +9,7 @@ from urllib.parse import unquote
 import pytest
 
 RESULTS = Path(__file__).resolve().parents[1] / "reports" / "results"
+pytestmark = pytest.mark.fast  # make test-fast
 INDEXES = sorted(RESULTS.rglob("index.md")) + sorted(RESULTS.rglob("index.html"))
 
 

@@ -61,6 +61,7 @@ def built(store, tmp_path_factory):
 
 # ---- numbers of known curves ---------------------------------------------------------------------------------
 
+@pytest.mark.fast
 def test_tables_aggregate_per_seed_quantities_of_known_curves():
     # seeds 0 and 2 reach 0.5 at epoch 2, seed 1 at epoch 4; finals over the last 3 epochs 0.9, 0.6, 0.8
     raws = {0: [0.0, 0.6, 0.9, 0.9, 0.9], 1: [0.1, 0.2, 0.4, 0.6, 0.8], 2: [0.0, 0.5, 0.7, 0.8, 0.9]}
@@ -86,6 +87,7 @@ def test_tables_aggregate_per_seed_quantities_of_known_curves():
     assert floor["push.final"] == pytest.approx(0.1) and floor["push.best_raw"] == pytest.approx(0.1)
 
 
+@pytest.mark.fast
 def test_a_method_at_the_floor_is_at_chance_and_has_no_learning_time():
     at_floor = {s: [0.1, 0.1, 0.6, 0.1, 0.1, 0.1] for s in range(3)}  # one lucky epoch reaches 0.5
     learned = {s: [0.2, 0.6, 0.8, 0.9, 0.9, 0.9 - 0.05 * s] for s in range(3)}
@@ -102,6 +104,7 @@ def test_a_method_at_the_floor_is_at_chance_and_has_no_learning_time():
     assert "no floor" in t.markdown() and "caher-report floor" in t.markdown()
 
 
+@pytest.mark.fast
 def test_floor_uses_the_runs_own_eval_episodes_or_says_it_pooled():
     from reports import floor
 
@@ -132,6 +135,7 @@ def _t1(reach: dict[str, int], seeds=range(5), at_floor=("gail", "ddpg", "ddpg_h
     return {v.statement: v.answer for v in claims.table_claims(c, g1, g2)}
 
 
+@pytest.mark.fast
 def test_table1_claims_flip_with_the_runs_and_say_why_they_cannot_tell():
     same = "Push: ours ≈ DDPGfD in speed"
     assert _t1({"ddpgfd": 3, "td3_caher": 3})[same] == YES
@@ -176,6 +180,7 @@ def test_synthetic_claims_flip_with_the_ordering():
 
 # ---- trajectories ----------------------------------------------------------------------------------------------
 
+@pytest.mark.fast
 def test_smoothness_of_known_paths():
     t = np.linspace(0, 1, 51)[:, None]
     straight = (np.array([0.0, 0.0, 0.4]) + t * [0.1, 0.0, 0.1])[None]  # constant velocity
@@ -189,6 +194,7 @@ def test_smoothness_of_known_paths():
     assert trajectories.goal_in_air(np.concatenate([straight, straight]), goal).tolist() == [True, False]
 
 
+@pytest.mark.fast
 def test_trajectory_table_round_trip_and_per_run_smoothness(tmp_path):
     recs = synthetic.records(seeds=(0, 1, 2), epochs=4, only={"lambda"})
     table = synthetic.trajectory_frame(recs)
@@ -288,6 +294,7 @@ def test_from_csv_and_trajectories_gives_the_same_report(built, store, tmp_path)
     assert "no trajectory table" in (out2 / "claims.md").read_text()
 
 
+@pytest.mark.fast
 def test_build_from_several_csvs_is_their_union_and_refuses_two_runs_of_one_seed(tmp_path, capsys):
     a = hand_frame({0: [0.2, 0.6], 1: [0.3, 0.7]})
     b = hand_frame({0: [0.1, 0.1]}, algo="ddpg")
@@ -312,6 +319,7 @@ def _one_line_error(capsys, argv):
     return err
 
 
+@pytest.mark.fast
 def test_empty_store_or_profile_is_one_line_error(tmp_path, capsys, store):
     uri = f"sqlite:///{tmp_path / 'nothing.db'}"
     err = _one_line_error(capsys, ["build", "--profile", "quick", "--tracking-uri", uri, "--no-log"])
@@ -334,6 +342,7 @@ def test_empty_store_or_profile_is_one_line_error(tmp_path, capsys, store):
     assert "make reproduce-table1 PROFILE=smoke" in err
 
 
+@pytest.mark.fast
 def test_smoke_sized_store_builds_and_says_it_learns_nothing(tmp_path):
     # the smoke profile: one seed, one epoch; no bands, no intervals, and still every figure of its grids
     uri = f"sqlite:///{tmp_path / 'mlruns.db'}"
@@ -349,6 +358,7 @@ def test_smoke_sized_store_builds_and_says_it_learns_nothing(tmp_path):
     assert "make reproduce-table2 PROFILE=smoke" in md and "make sweep-ratio PROFILE=smoke" in md  # what is missing
 
 
+@pytest.mark.fast
 def test_floor_command_reproduces_the_committed_floor(tmp_path):
     from reports import floor
 
@@ -389,6 +399,7 @@ def test_readme_without_markers_is_one_line_error(built, tmp_path, capsys):
     assert "markers" in capsys.readouterr().err and readme.read_text() == "# no markers\n"
 
 
+@pytest.mark.fast
 def test_seed_curves_table_lists_each_seed_its_mean_sd_and_first_epoch_over_the_threshold():
     from reports.tables import seed_curves_md
 
@@ -401,6 +412,7 @@ def test_seed_curves_table_lists_each_seed_its_mean_sd_and_first_epoch_over_the_
     assert "| sd | 0.14 0.28 0.28 | |" in md  # sample sd of (0.2, 0.4), (0.9, 0.5), (1.0, 0.6)
 
 
+@pytest.mark.fast
 def test_curves_are_bias_corrected_by_default():
     c = curves(hand_frame({0: [0.0, 1.0, 1.0, 0.5]}), CFG)
     np.testing.assert_allclose(c.smooth[0], ema_bias_corrected([0.0, 1.0, 1.0, 0.5]))
@@ -408,6 +420,7 @@ def test_curves_are_bias_corrected_by_default():
     np.testing.assert_allclose(c.smooth[0], [0.0, 0.1, 0.19, 0.221])
 
 
+@pytest.mark.fast
 def test_epochs_table_gives_each_cells_success_at_the_epochs_with_a_t_interval_over_seeds():
     from scipy import stats as st
 

@@ -4,14 +4,13 @@ import json
 import os
 import signal
 import subprocess
-import sys
 import time
-from pathlib import Path
 
 import mlflow
 import pytest
 
-ROOT = Path(__file__).parents[1]
+from caher.identity import STATUS_FILE
+
 # Every logged metric but the clocks (time/*, wall_time_s) and the measured thread choice.
 VOLATILE = ("time/", "wall_time_s", "torch_threads")
 ALGOS = {
@@ -22,8 +21,9 @@ ALGOS = {
 }
 
 
-def command(tmp_path, algo, demos, run_dir, experiment, *more):
-    return [sys.executable, "-m", "experiments.train", *ALGOS[algo], "task=push", f"demos.path={demos}",
+def train_args(tmp_path, algo, demos, run_dir, experiment, *more):
+    """caher-train's arguments of a 3-epoch run of ``algo`` on Push, in MLflow experiment ``experiment``."""
+    return [*ALGOS[algo], "task=push", f"demos.path={demos}",
             "train.epochs=3", "train.episodes_per_epoch=4", "train.updates_per_cycle=5", "train.eval_episodes=2",
             "train.progress=false", "train.torch_threads=1", f"mlflow.tracking_uri=sqlite:///{tmp_path}/mlruns.db",
             f"mlflow.experiment={experiment}", f"hydra.run.dir={run_dir}", *more]
@@ -37,14 +37,13 @@ def history(run_id):
 
 @pytest.mark.kernels
 @pytest.mark.parametrize("algo", list(ALGOS))
-def test_sigkill_mid_epoch_then_resume_equals_an_uninterrupted_run(tmp_path, demos, algo):
-    whole = subprocess.run(command(tmp_path, algo, demos, tmp_path / "whole", "whole"), cwd=tmp_path,
-                           capture_output=True, text=True, timeout=600, env={**os.environ, "PYTHONPATH": str(ROOT)})
-    assert whole.returncode == 0, whole.stderr[-2000:]
+def test_sigkill_mid_epoch_then_resume_equals_an_uninterrupted_run(tmp_path, demos, algo, run_python):
+    run_python("-m", "experiments.train", *train_args(tmp_path, algo, demos, tmp_path / "whole", "whole"), cwd=tmp_path,
+               check=True)
     run_dir = tmp_path / "killed"
-    proc = subprocess.Popen(command(tmp_path, algo, demos, run_dir, "killed"), cwd=tmp_path, start_new_session=True,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env={**os.environ, "PYTHONPATH": str(ROOT)})
-    status = run_dir / "status.json"
+    proc = run_python("-m", "experiments.train", *train_args(tmp_path, algo, demos, run_dir, "killed"), cwd=tmp_path,
+                      popen=dict(start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+    status = run_dir / STATUS_FILE
     deadline = time.time() + 300
     while time.time() < deadline and not (status.is_file() and json.loads(status.read_text())["epoch"] >= 1):
         time.sleep(0.02)
@@ -52,10 +51,7 @@ def test_sigkill_mid_epoch_then_resume_equals_an_uninterrupted_run(tmp_path, dem
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
     assert json.loads(status.read_text())["epoch"] < 3, "the run ended before the kill"
-    resumed = subprocess.run([sys.executable, "-m", "experiments.train", f"resume={run_dir}", f"hydra.run.dir={tmp_path}/h"],
-                             cwd=tmp_path, capture_output=True, text=True, timeout=600,
-                             env={**os.environ, "PYTHONPATH": str(ROOT)})
-    assert resumed.returncode == 0, resumed.stderr[-2000:]
+    run_python("-m", "experiments.train", f"resume={run_dir}", f"hydra.run.dir={tmp_path}/h", cwd=tmp_path, check=True)
     mlflow.set_tracking_uri(f"sqlite:///{tmp_path}/mlruns.db")
     a = mlflow.search_runs(experiment_names=["whole"])
     b = mlflow.search_runs(experiment_names=["killed"])
@@ -68,7 +64,8 @@ def test_sigkill_mid_epoch_then_resume_equals_an_uninterrupted_run(tmp_path, dem
 
 
 @pytest.mark.kernels
-def test_the_same_config_and_seed_give_the_same_curve_whatever_the_threads_and_collection_mode(tmp_path, demos):
+def test_the_same_config_and_seed_give_the_same_curve_whatever_the_threads_and_collection_mode(tmp_path, demos,
+                                                                                                 run_python):
     """Determinism on CPU: every logged metric of td3_caher (curiosity, subsampled fits) is bit for bit the
     same with 1 or 2 torch threads (or the thread tuner's choice) and with episodes collected inline, in
     worker processes or in gymnasium's vector envs. (Another mujoco version, CUDA or bf16 change the
@@ -76,12 +73,10 @@ def test_the_same_config_and_seed_give_the_same_curve_whatever_the_threads_and_c
     ways = {"1 thread, inline": ["train.torch_threads=1", "train.vector_env=inline"],
             "2 threads, worker processes": ["train.torch_threads=2", "train.vector_env=process"],
             "tuned threads, sync vector env": ["train.torch_threads=0", "train.vector_env=sync"]}
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
     for i, (name, ov) in enumerate(ways.items()):
-        base = [a for a in command(tmp_path, "td3_caher", demos, tmp_path / f"w{i}", f"way{i}")
+        base = [a for a in train_args(tmp_path, "td3_caher", demos, tmp_path / f"w{i}", f"way{i}")
                 if not a.startswith("train.torch_threads=")]
-        cmd = [*base, *ov]
-        p = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=600, env=env)
+        p = run_python("-m", "experiments.train", *base, *ov, cwd=tmp_path)
         assert p.returncode == 0, (name, p.stderr[-2000:])
     mlflow.set_tracking_uri(f"sqlite:///{tmp_path}/mlruns.db")
     hist = [history(mlflow.search_runs(experiment_names=[f"way{i}"])["run_id"][0]) for i in range(len(ways))]

@@ -10,6 +10,7 @@ import time
 from pathlib import Path
 
 import mlflow
+import pytest
 
 ROOT = Path(__file__).parents[1]
 TINY = ["algo=td3_her", "task=reach", "train.episodes_per_epoch=2", "train.updates_per_cycle=5", "train.eval_episodes=2",
@@ -64,3 +65,18 @@ def test_a_run_writes_only_its_run_dir_and_its_store_and_resumes_from_any_folder
     assert len(df) == 1 and df["status"][0] == "FINISHED"
     steps = [m.step for m in mlflow.tracking.MlflowClient().get_metric_history(df["run_id"][0], "env_steps")]
     assert sorted(steps) == [1, 2]
+
+
+@pytest.mark.fast
+def test_claim_refuses_a_run_dir_that_another_process_holds_until_it_is_released(tmp_path, run_python):
+    from caher.rundir import claim, release
+
+    run = tmp_path / "run"
+    code = f"from caher.rundir import claim; claim({str(run)!r})"
+    claim(run)
+    try:
+        p = run_python("-c", code, timeout=120)
+        assert p.returncode == 1 and f"RunDirBusy: run dir {run} is in use by another caher-train" in p.stderr, p.stderr
+    finally:
+        release(run)
+    run_python("-c", code, timeout=120, check=True)  # given up: another process may take it

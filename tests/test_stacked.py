@@ -4,9 +4,7 @@ import json
 import os
 import signal
 import subprocess
-import sys
 import time
-from pathlib import Path
 
 import mlflow
 import numpy as np
@@ -15,7 +13,6 @@ import torch
 
 from caher import checkpoint, policy
 
-ROOT = Path(__file__).parents[1]
 VOLATILE = ("time/", "wall_time_s", "torch_threads")  # clocks and the measured thread choice
 TINY = ["task=push", "train.epochs=2", "train.episodes_per_epoch=2", "train.updates_per_cycle=5", "train.eval_episodes=2",
         "train.progress=false", "train.torch_threads=1"]
@@ -173,6 +170,7 @@ def test_each_seed_of_a_k_seed_job_is_reproducible_across_reruns(tmp_path, demos
         assert all(torch.equal(pa["actor"][k], pb["actor"][k]) for k in pa["actor"])
 
 
+@pytest.mark.fast
 def test_stacked_collection_policy_gives_each_row_its_seeds_actions(tmp_path, demos, rng):
     """One batched policy call for rows of K seeds in any order equals each seed's own NumpyPolicy on its rows,
     exploration included (per-row generators), also when a worker gets only some rows (for_rows)."""
@@ -206,20 +204,19 @@ def test_stacked_collection_policy_gives_each_row_its_seeds_actions(tmp_path, de
     np.testing.assert_array_equal(got, exp)
 
 
-def test_bad_seeds_per_process_fails_in_one_line(tmp_path, demos):
+def test_bad_seeds_per_process_fails_in_one_line(tmp_path, demos, run_python):
     from caher.stacked import check_seeds_per_process
 
     with pytest.raises(ValueError, match="at least 1"):
         check_seeds_per_process(config(tmp_path, demos, "train.seeds_per_process=0"))
     with pytest.raises(ValueError, match="not supported by impl=ddpgfd.*use train.seeds_per_process=1"):
         check_seeds_per_process(config(tmp_path, demos, "train.seeds_per_process=2", algo="ddpgfd"))
-    p = subprocess.run([sys.executable, "-m", "experiments.train", "algo=gail", "train.seeds_per_process=2", *TINY,
-                        f"hydra.run.dir={tmp_path}/g", f"mlflow.tracking_uri=sqlite:///{tmp_path}/mlruns.db"],
-                       cwd=tmp_path, capture_output=True, text=True, timeout=300, env={**os.environ, "PYTHONPATH": str(ROOT)})
+    p = run_python("-m", "experiments.train", "algo=gail", "train.seeds_per_process=2", *TINY, f"hydra.run.dir={tmp_path}/g",
+                   f"mlflow.tracking_uri=sqlite:///{tmp_path}/mlruns.db", cwd=tmp_path, timeout=300)
     assert p.returncode == 2 and "not supported by impl=gail" in p.stderr and "Traceback" not in p.stderr
 
 
-def test_seed_dirs_at_different_epochs_refuse_resume_in_one_line(tmp_path, demos, monkeypatch):
+def test_seed_dirs_at_different_epochs_refuse_resume_in_one_line(tmp_path, demos, monkeypatch, run_python):
     import shutil
 
     monkeypatch.chdir(tmp_path)
@@ -232,16 +229,16 @@ def test_seed_dirs_at_different_epochs_refuse_resume_in_one_line(tmp_path, demos
         shutil.copy(tmp_path / "other" / name, s1 / name)
     ck = checkpoint.load(s1 / "checkpoint.pt")
     assert ck["progress"]["epoch"] == 2
-    p = subprocess.run([sys.executable, "-m", "experiments.train", f"resume={tmp_path / 'job'}", "train.epochs=3",
-                        f"hydra.run.dir={tmp_path}/h"], cwd=tmp_path, capture_output=True, text=True, timeout=300,
-                       env={**os.environ, "PYTHONPATH": str(ROOT)})
+    p = run_python("-m", "experiments.train", f"resume={tmp_path / 'job'}", "train.epochs=3", f"hydra.run.dir={tmp_path}/h",
+                   cwd=tmp_path, timeout=300)
     assert p.returncode == 2 and "Traceback" not in p.stderr, p.stderr[-2000:]
     assert "different epochs (seed 0: epoch 1, seed 1: epoch 2)" in p.stderr
     assert {q.name: q.read_bytes() for q in s1.iterdir() if q.is_file() and q.name not in keep} == {}
 
 
 def cli(tmp_path, *args):
-    return [sys.executable, "-m", "experiments.train", *args, f"mlflow.tracking_uri=sqlite:///{tmp_path}/mlruns.db"]
+    """caher-train's command line (for the run_python fixture) with the test's store ``tmp_path/mlruns.db``."""
+    return ["-m", "experiments.train", *args, f"mlflow.tracking_uri=sqlite:///{tmp_path}/mlruns.db"]
 
 
 def history(run_id):
@@ -251,20 +248,17 @@ def history(run_id):
 
 
 @pytest.mark.kernels
-def test_sigkill_mid_epoch_then_resume_of_a_k_seed_job_is_exact(tmp_path, demos):
+def test_sigkill_mid_epoch_then_resume_of_a_k_seed_job_is_exact(tmp_path, demos, run_python):
     """A K=2 job SIGKILLed in epoch 2 and resumed by its run dir logs every metric of every seed once, equal to
     an uninterrupted job's; the seed dirs' files are single-seed files."""
     args = ["algo=td3_caher", f"demos.path={demos}", "caher.fit_demos=true", "caher.max_fit_trajectories=8", "task=push",
             "train.epochs=3", "train.episodes_per_epoch=4", "train.updates_per_cycle=5", "train.eval_episodes=2",
             "train.progress=false", "train.torch_threads=1", "train.seeds_per_process=2", "seed=5"]
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    whole = subprocess.run(cli(tmp_path, *args, "mlflow.experiment=whole", f"run_dir={tmp_path}/whole",
-                               f"hydra.run.dir={tmp_path}/hw"),
-                           cwd=tmp_path, capture_output=True, text=True, timeout=600, env=env)
-    assert whole.returncode == 0, whole.stderr[-2000:]
+    run_python(*cli(tmp_path, *args, "mlflow.experiment=whole", f"run_dir={tmp_path}/whole", f"hydra.run.dir={tmp_path}/hw"),
+               cwd=tmp_path, check=True)
     job = tmp_path / "killed"
-    proc = subprocess.Popen(cli(tmp_path, *args, "mlflow.experiment=killed", f"hydra.run.dir={job}"), cwd=tmp_path,
-                            start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
+    proc = run_python(*cli(tmp_path, *args, "mlflow.experiment=killed", f"hydra.run.dir={job}"), cwd=tmp_path,
+                      popen=dict(start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
     status = [job / "s5" / "status.json", job / "s6" / "status.json"]
     deadline = time.time() + 300
     while time.time() < deadline and not all(s.is_file() and json.loads(s.read_text())["epoch"] >= 1 for s in status):
@@ -274,9 +268,7 @@ def test_sigkill_mid_epoch_then_resume_of_a_k_seed_job_is_exact(tmp_path, demos)
     proc.wait()
     epochs = [json.loads(s.read_text())["epoch"] for s in status]
     assert epochs[0] == epochs[1] < 3, "the job ended before the kill"
-    resumed = subprocess.run(cli(tmp_path, f"resume={job}", f"hydra.run.dir={tmp_path}/h"), cwd=tmp_path,
-                             capture_output=True, text=True, timeout=600, env=env)
-    assert resumed.returncode == 0, resumed.stderr[-2000:]
+    run_python(*cli(tmp_path, f"resume={job}", f"hydra.run.dir={tmp_path}/h"), cwd=tmp_path, check=True)
     mlflow.set_tracking_uri(f"sqlite:///{tmp_path}/mlruns.db")
     a = mlflow.search_runs(experiment_names=["whole"]).sort_values("tags.caher.seed").reset_index(drop=True)
     b = mlflow.search_runs(experiment_names=["killed"]).sort_values("tags.caher.seed").reset_index(drop=True)

@@ -1,9 +1,6 @@
 """reports.stats: the per-seed quantities, the aggregates across seeds, and the coverage of the intervals the
 verdicts are read from, simulated at the seed counts the profiles use (quick and curves: 3, paper: 5)."""
 
-import subprocess
-import sys
-
 import numpy as np
 import pytest
 from scipy import stats as sps
@@ -12,6 +9,7 @@ from reports import stats
 from reports.stats import StatsConfig
 
 CFG = StatsConfig()
+pytestmark = pytest.mark.fast
 
 # Per-seed spreads as the committed runs have them (reports/results/*/runs.csv): a seed's final success is the
 # mean of `episodes` evaluation episodes (20 per epoch x 3 epochs, or 100 x 3) around the seed's own level, and
@@ -120,8 +118,8 @@ def test_verdicts_need_five_seeds_a_side_and_say_so():
     assert stats.no_runs("make x") != stats.too_few(3)
 
 
-def test_the_statistics_import_neither_torch_nor_mlflow():
+def test_the_statistics_import_neither_torch_nor_mlflow(run_python):
     code = ("import sys, reports.stats, reports.tables, reports.claims, reports.floor, reports.trajectories; "
             "print(sorted(m for m in ('torch', 'mlflow') if m in sys.modules))")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip()
+    out = run_python("-c", code, check=True, timeout=300).stdout.strip()
     assert out == "[]"

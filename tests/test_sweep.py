@@ -4,7 +4,6 @@ import json
 import os
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -14,7 +13,6 @@ import yaml
 
 from experiments import sweep
 
-ROOT = Path(__file__).parents[1]
 TAGS = ("caher.experiment", "caher.profile", "caher.cell", "caher.seed", "caher.algo", "caher.task",
         "caher.demo_quality", "caher.demo_count", "caher.ratio", "caher.action_l2", "caher.git_commit",
         "caher.git_dirty")
@@ -34,15 +32,17 @@ def defs(tmp_path, epochs=1, seeds=(0, 1), methods=("td3_her",), counts=None):
     return d
 
 
-def sweep_cli(tmp_path, *args, check=True, **popen):
-    cmd = [sys.executable, "-m", "experiments.sweep", *args, f"runs_dir={tmp_path}/runs",
-           f"tracking_uri=sqlite:///{tmp_path}/mlruns.db", f"data_dir={tmp_path}/data"]
-    if popen:
-        return subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, **popen)
-    p = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=900)
-    if check and p.returncode != 0:
-        raise AssertionError(p.stdout[-2000:] + p.stderr[-3000:])
-    return p
+@pytest.fixture
+def sweep_cli(run_python, tmp_path):
+    """``sweep_cli(*args, check=True, **popen)``: caher-sweep with the test's runs dir, store and data dir in tmp_path;
+    with Popen keyword arguments (``start_new_session=True``), started and returned, stdout and stderr in one pipe."""
+    def run(*args, check=True, **popen):
+        cmd = ["-m", "experiments.sweep", *args, f"runs_dir={tmp_path}/runs", f"tracking_uri=sqlite:///{tmp_path}/mlruns.db",
+               f"data_dir={tmp_path}/data"]
+        if popen:
+            return run_python(*cmd, popen=dict(stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, **popen))
+        return run_python(*cmd, timeout=900, check=check)
+    return run
 
 
 def store_runs(tmp_path, experiment="caher-tiny"):
@@ -55,9 +55,9 @@ def journal(tmp_path, profile="tiny"):
     return [json.loads(line) for line in path.read_text().splitlines()] if path.exists() else []
 
 
-def test_two_cells_two_seeds_run_two_at_once_with_tags_and_a_rerun_starts_nothing(tmp_path):
+def test_two_cells_two_seeds_run_two_at_once_with_tags_and_a_rerun_starts_nothing(tmp_path, sweep_cli):
     d = defs(tmp_path)
-    p = sweep_cli(tmp_path, "tiny", "profile=tiny", "jobs=2", f"defs_dir={d}")
+    p = sweep_cli("tiny", "profile=tiny", "jobs=2", f"defs_dir={d}")
     assert "4 runs = 2 cells x 2 seeds" in p.stdout and "to start 4" in p.stdout
     df = store_runs(tmp_path)
     assert len(df) == 4 and set(df["status"]) == {"FINISHED"}
@@ -73,21 +73,21 @@ def test_two_cells_two_seeds_run_two_at_once_with_tags_and_a_rerun_starts_nothin
     assert len(spans) == 4
     assert any(b[0] < a[1] for a, b in zip(spans, spans[1:])), spans
     # the second sweep finds every run finished and starts nothing
-    again = sweep_cli(tmp_path, "tiny", "profile=tiny", "jobs=2", f"defs_dir={d}")
+    again = sweep_cli("tiny", "profile=tiny", "jobs=2", f"defs_dir={d}")
     assert "finished 4, to resume 0, to start 0" in again.stdout
     assert len(journal(tmp_path)) == 4 and len(store_runs(tmp_path)) == 4
     # a changed grid is reported, not silently reused; rerun_changed=true reruns it
     prof = yaml.safe_load((d / "profiles/tiny.yaml").read_text())
     prof["eval_episodes"] = 3
     (d / "profiles/tiny.yaml").write_text(yaml.safe_dump(prof))
-    changed = sweep_cli(tmp_path, "tiny", "profile=tiny", f"defs_dir={d}", "dry_run=true")
+    changed = sweep_cli("tiny", "profile=tiny", f"defs_dir={d}", "dry_run=true")
     assert "changed 4" in changed.stdout and "train.eval_episodes" in changed.stdout
 
 
-def test_a_run_killed_mid_sweep_resumes_into_the_same_mlflow_run_each_epoch_logged_once(tmp_path):
+def test_a_run_killed_mid_sweep_resumes_into_the_same_mlflow_run_each_epoch_logged_once(tmp_path, sweep_cli):
     d = defs(tmp_path, epochs=3, seeds=(0,))
     (d / "tiny.yaml").write_text(yaml.safe_dump({"methods": ["td3_her"], "tasks": ["reach"], "axes": {}}))
-    proc = sweep_cli(tmp_path, "tiny", "profile=tiny", "jobs=1", f"defs_dir={d}", start_new_session=True)
+    proc = sweep_cli("tiny", "profile=tiny", "jobs=1", f"defs_dir={d}", start_new_session=True)
     status = tmp_path / "runs/tiny/td3_her/reach/none/n0/r-/l0/s0/status.json"
     deadline = time.time() + 300
     while time.time() < deadline and not (status.is_file() and json.loads(status.read_text())["epoch"] >= 1):
@@ -97,7 +97,7 @@ def test_a_run_killed_mid_sweep_resumes_into_the_same_mlflow_run_each_epoch_logg
     proc.wait()
     first = json.loads(status.read_text())
     assert first["epoch"] < 3, "the run ended before the kill: make it longer"
-    p = sweep_cli(tmp_path, "tiny", "profile=tiny", "jobs=1", f"defs_dir={d}")
+    p = sweep_cli("tiny", "profile=tiny", "jobs=1", f"defs_dir={d}")
     assert "to resume 1" in p.stdout
     df = store_runs(tmp_path)
     assert len(df) == 1 and df["run_id"][0] == first["mlflow_run_id"] and df["status"][0] == "FINISHED"
@@ -107,10 +107,10 @@ def test_a_run_killed_mid_sweep_resumes_into_the_same_mlflow_run_each_epoch_logg
         assert sorted(steps) == [1, 2, 3], (key, steps)
 
 
-def test_submitit_local_executor_runs_one_grid_point_end_to_end(tmp_path):
+def test_submitit_local_executor_runs_one_grid_point_end_to_end(tmp_path, sweep_cli):
     d = defs(tmp_path, seeds=(0,))
     (d / "tiny.yaml").write_text(yaml.safe_dump({"methods": ["ddpg"], "tasks": ["reach"], "axes": {}}))
-    p = sweep_cli(tmp_path, "tiny", "profile=tiny", "launcher=submitit_local", f"defs_dir={d}")
+    p = sweep_cli("tiny", "profile=tiny", "launcher=submitit_local", f"defs_dir={d}")
     assert "1 of 1 runs ended well" in p.stdout
     df = store_runs(tmp_path)
     assert len(df) == 1 and df["status"][0] == "FINISHED" and df["tags.caher.cell"][0].startswith("ddpg/reach/none/n0/r-/l")
@@ -133,14 +133,17 @@ def test_cells_shared_by_table1_and_table2_are_planned_once(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("args, needle", [
-    (["tabel1", "profile=smoke"], "unknown experiment 'tabel1': use one of demos, lambda, ratio, table1, table2, all"),
-    (["table1", "profile=fast"], "unknown profile 'fast': use one of curves, curves_k3, paper, quick, smoke"),
-    (["table1", "profile=smoke", "launcher=ray"], "unknown launcher 'ray': use one of local, slurm, submitit_local"),
-    (["table1", "profil=smoke"], "unknown option 'profil=smoke'"),
-    (["table1", "profile=smoke", "device=gpu"], "device=gpu: use one of cpu, cuda, auto"),
+    pytest.param(["tabel1", "profile=smoke"],
+                 "unknown experiment 'tabel1': use one of demos, lambda, ratio, table1, table2, all", marks=pytest.mark.fast),
+    pytest.param(["table1", "profile=fast"],
+                 "unknown profile 'fast': use one of curves, curves_k3, long, paper, quick, smoke", marks=pytest.mark.fast),
+    pytest.param(["table1", "profile=smoke", "launcher=ray"],
+                 "unknown launcher 'ray': use one of local, slurm, submitit_local", marks=pytest.mark.fast),
+    pytest.param(["table1", "profil=smoke"], "unknown option 'profil=smoke'", marks=pytest.mark.fast),
+    (["table1", "profile=smoke", "device=gpu"], "device=gpu: use one of cpu, cuda, auto"),  # after the plan: seconds
 ])
-def test_bad_input_is_one_line_listing_the_valid_choices(tmp_path, args, needle):
-    p = sweep_cli(tmp_path, *args, check=False)
+def test_bad_input_is_one_line_listing_the_valid_choices(tmp_path, args, needle, sweep_cli):
+    p = sweep_cli(*args, check=False)
     assert p.returncode == 2
     assert p.stderr.strip().splitlines() == [f"caher-sweep: error: {p.stderr.split('error: ', 1)[1].strip()}"]
     assert needle in p.stderr and "Traceback" not in p.stderr
@@ -198,10 +201,10 @@ def _cmdline(proc_dir: Path) -> str:
         return ""
 
 
-def test_seeds_per_job_trains_a_cells_seeds_in_one_process_and_resumes_the_job_as_one(tmp_path):
+def test_seeds_per_job_trains_a_cells_seeds_in_one_process_and_resumes_the_job_as_one(tmp_path, sweep_cli):
     d = defs(tmp_path, epochs=1, seeds=(0, 1, 2))
     (d / "tiny.yaml").write_text(yaml.safe_dump({"methods": ["td3_her"], "tasks": ["reach"], "axes": {}}))
-    p = sweep_cli(tmp_path, "tiny", "profile=tiny", "jobs=1", "seeds_per_job=2", f"defs_dir={d}")
+    p = sweep_cli("tiny", "profile=tiny", "jobs=1", "seeds_per_job=2", f"defs_dir={d}")
     assert "3 runs to train in 2 processes: 1 trains a cell's seeds together (2 runs, up to 2 a process)" in p.stdout, p.stdout
     df = store_runs(tmp_path)
     assert len(df) == 3 and set(df["status"]) == {"FINISHED"} and sorted(df["tags.caher.seed"]) == ["0", "1", "2"]
@@ -214,7 +217,7 @@ def test_seeds_per_job_trains_a_cells_seeds_in_one_process_and_resumes_the_job_a
     prof = yaml.safe_load((d / "profiles/tiny.yaml").read_text())
     prof["epochs"] = {"push": 2, "reach": 2}
     (d / "profiles/tiny.yaml").write_text(yaml.safe_dump(prof))
-    again = sweep_cli(tmp_path, "tiny", "profile=tiny", "jobs=1", "seeds_per_job=2", f"defs_dir={d}")
+    again = sweep_cli("tiny", "profile=tiny", "jobs=1", "seeds_per_job=2", f"defs_dir={d}")
     assert "to resume 3" in again.stdout and "3 runs to train in 2 processes" in again.stdout, again.stdout
     df2 = store_runs(tmp_path)
     assert len(df2) == 3 and set(df2["run_id"]) == set(df["run_id"]) and set(df2["status"]) == {"FINISHED"}
@@ -240,20 +243,21 @@ def test_device_cuda_stacks_a_cells_seeds_and_reaches_every_command(tmp_path, ca
         assert "device=cuda" in sweep.command(r, "paper", 1, "sqlite:///m.db", None, None, **how)
 
 
-def test_device_cuda_without_a_gpu_is_one_line(tmp_path):
+def test_device_cuda_without_a_gpu_is_one_line(tmp_path, sweep_cli):
     import torch
 
     if torch.cuda.is_available():
         pytest.skip("this machine has a GPU")
-    p = sweep_cli(tmp_path, "table1", "profile=smoke", "device=cuda", check=False)
+    p = sweep_cli("table1", "profile=smoke", "device=cuda", check=False)
     assert p.returncode == 2 and "device=cuda but torch sees no CUDA device here" in p.stderr and "Traceback" not in p.stderr
 
 
-def test_seeds_per_job_bad_value_is_one_line(tmp_path):
-    p = sweep_cli(tmp_path, "table1", "profile=smoke", "seeds_per_job=0", "dry_run=true", check=False)
+def test_seeds_per_job_bad_value_is_one_line(tmp_path, sweep_cli):
+    p = sweep_cli("table1", "profile=smoke", "seeds_per_job=0", "dry_run=true", check=False)
     assert p.returncode == 2 and "seeds_per_job='0'" not in p.stderr and "seeds_per_job=0: use a whole number >= 1" in p.stderr
 
 
+@pytest.mark.fast
 def test_only_a_run_dir_is_ever_deleted(tmp_path):
     """A fresh start deletes the old run dir; anything that is not one (a path's parent, a folder of other
     files, a one-path argument where a list is due) is refused, never deleted."""

@@ -4,7 +4,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import pytest
+
 from caher.tracking import Tracker, artifact_root
+
+pytestmark = pytest.mark.fast  # make test-fast
 
 
 def test_sqlite_store_keeps_artifacts_beside_its_database(tmp_path, monkeypatch):

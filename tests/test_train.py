@@ -1,8 +1,7 @@
-"""End-to-end: the Hydra app, MLflow logging, checkpoints, resume, policies, clear errors."""
+"""End-to-end: the Hydra app, MLflow logging, checkpoints, resume, policies, clear errors (bad input before
+training: tests/test_bad_input.py)."""
 
 import subprocess
-import sys
-from pathlib import Path
 
 import mlflow
 import numpy as np
@@ -15,26 +14,15 @@ TINY = ["train.epochs=1", "train.episodes_per_epoch=4", "train.updates_per_cycle
         "train.progress=false"]
 
 
-ROOT = Path(__file__).parents[1]
-
-
-def env_with_root() -> dict:
-    """The environment of a run started from a temporary dir: the repository importable."""
-    import os
-
-    env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join(p for p in (str(ROOT), env.get("PYTHONPATH", "")) if p)
-    return env
-
-
-def cli(args, tmp_path, check=True):
-    # Started in tmp_path: whatever resolves against the working dir (MLflow's default artifact root ./mlruns
-    # beside an sqlite store, Hydra's runs/ when no hydra.run.dir is given) stays in the test's dir.
-    cmd = [sys.executable, "-m", "experiments.train", *args, f"mlflow.tracking_uri=sqlite:///{tmp_path}/mlruns.db"]
-    p = subprocess.run(cmd, capture_output=True, text=True, cwd=tmp_path, env=env_with_root(), timeout=600)
-    if check and p.returncode != 0:
-        raise AssertionError(p.stderr[-3000:])
-    return p
+@pytest.fixture
+def cli(run_python, tmp_path):
+    """``cli(args, check=True)``: caher-train with ``args`` and the test's store ``tmp_path/mlruns.db``, started in
+    tmp_path, so that whatever resolves against the working dir (MLflow's default artifact root ./mlruns beside
+    an sqlite store, Hydra's runs/ when no hydra.run.dir is given) stays in the test's dir."""
+    def run(args, check=True):
+        return run_python("-m", "experiments.train", *args, f"mlflow.tracking_uri=sqlite:///{tmp_path}/mlruns.db",
+                          cwd=tmp_path, check=check)
+    return run
 
 
 def runs(tmp_path):
@@ -42,23 +30,9 @@ def runs(tmp_path):
     return mlflow.search_runs(experiment_names=["caher"])
 
 
-@pytest.mark.parametrize("bad, needle", [
-    (["algo=nope"], "algo"),
-    (["train.epoch=3"], "epoch"),
-    (["device=gpu"], "device"),
-    (["task=nope"], "task"),
-    (["demos.path=/nonexistent/demos.npz"], "does not exist"),
-])
-def test_bad_input_fails_fast_with_clear_message(tmp_path, bad, needle):
-    p = cli([*bad, *TINY, f"hydra.run.dir={tmp_path}/run"], tmp_path, check=False)
-    assert p.returncode != 0
-    assert needle in p.stderr
-    assert "Traceback" not in p.stderr
-
-
-def test_push_epoch_end_to_end_logs_metrics_checkpoint_and_policy(tmp_path):
+def test_push_epoch_end_to_end_logs_metrics_checkpoint_and_policy(tmp_path, cli):
     run_dir = tmp_path / "run"
-    cli(["algo=td3_her", "task=push", *TINY, f"hydra.run.dir={run_dir}"], tmp_path)
+    cli(["algo=td3_her", "task=push", *TINY, f"hydra.run.dir={run_dir}"])
     df = runs(tmp_path)
     assert len(df) == 1
     for m in ("eval/success_rate", "eval/success_rate_ema", "train/success_rate", "train/critic_loss",
@@ -77,11 +51,11 @@ def test_push_epoch_end_to_end_logs_metrics_checkpoint_and_policy(tmp_path):
     env.close()
 
 
-def test_resume_continues_into_same_mlflow_run(tmp_path):
+def test_resume_continues_into_same_mlflow_run(tmp_path, cli):
     run_dir = tmp_path / "run"
-    cli(["algo=ddpg_her", "task=reach", *TINY, f"hydra.run.dir={run_dir}"], tmp_path)
+    cli(["algo=ddpg_her", "task=reach", *TINY, f"hydra.run.dir={run_dir}"])
     first = runs(tmp_path)
-    cli([f"resume={run_dir}", "train.epochs=2", f"hydra.run.dir={tmp_path}/resume-hydra"], tmp_path)
+    cli([f"resume={run_dir}", "train.epochs=2", f"hydra.run.dir={tmp_path}/resume-hydra"])
     df = runs(tmp_path)
     assert len(df) == 1 and df["run_id"][0] == first["run_id"][0]
     client = mlflow.tracking.MlflowClient()
@@ -91,20 +65,20 @@ def test_resume_continues_into_same_mlflow_run(tmp_path):
     assert df["status"][0] == "FINISHED"
 
 
-def test_corrupt_checkpoint_gives_one_clear_line(tmp_path):
+def test_corrupt_checkpoint_gives_one_clear_line(tmp_path, cli):
     run_dir = tmp_path / "run"
-    cli(["algo=td3_her", "task=reach", *TINY, f"hydra.run.dir={run_dir}"], tmp_path)
+    cli(["algo=td3_her", "task=reach", *TINY, f"hydra.run.dir={run_dir}"])
     (run_dir / "checkpoint.pt").write_bytes(b"not a checkpoint")
-    p = cli([f"resume={run_dir}", "train.epochs=2", f"hydra.run.dir={tmp_path}/h2"], tmp_path, check=False)
+    p = cli([f"resume={run_dir}", "train.epochs=2", f"hydra.run.dir={tmp_path}/h2"], check=False)
     assert p.returncode == 2
     assert "corrupt" in p.stderr and "Traceback" not in p.stderr
     assert (run_dir / "policy.pt").is_file()  # nothing saved is lost
 
 
-def test_td3_caher_with_demos_logs_dataset_identity(tmp_path, demos):
+def test_td3_caher_with_demos_logs_dataset_identity(tmp_path, demos, cli):
     from caher.demos import dataset_hash
 
-    cli(["algo=td3_caher", "task=push", f"demos.path={demos}", *TINY, f"hydra.run.dir={tmp_path}/run"], tmp_path)
+    cli(["algo=td3_caher", "task=push", f"demos.path={demos}", *TINY, f"hydra.run.dir={tmp_path}/run"])
     df = runs(tmp_path)
     assert df["params.demos.sha256"][0] == dataset_hash(demos)
     assert float(df["params.demos.success_rate"][0]) == 1.0
@@ -167,16 +141,7 @@ def test_td3_caher_bc_is_td3_caher_plus_filtered_bc_and_logs_it(tmp_path, demos)
     assert np.isfinite(tr.history[0]["train/bc_loss"])
 
 
-def test_bad_ratio_and_wrong_task_demos_fail_clearly(tmp_path, demos):
-    p = cli(["algo=td3_caher", "task=push", f"demos.path={demos}", "demos.ratio=one-to-one", *TINY,
-             f"hydra.run.dir={tmp_path}/r1"], tmp_path, check=False)
-    assert p.returncode == 2 and "demos.ratio" in p.stderr and "Traceback" not in p.stderr
-    p = cli(["algo=td3_caher", "task=pick_and_place", f"demos.path={demos}", *TINY, f"hydra.run.dir={tmp_path}/r2"],
-            tmp_path, check=False)
-    assert p.returncode == 2 and "FetchPush-v4" in p.stderr and "Traceback" not in p.stderr
-
-
-def test_td3_caher_resumes_with_curiosity_state(tmp_path, demos):
+def test_td3_caher_resumes_with_curiosity_state(tmp_path, demos, cli):
     """The resumed prioritiser is the saved one: its rebuilt density model scores every stored agent and demo
     trajectory as the run's model did at its refit (the saved log densities), and its sampling probabilities
     are the joint dense ranks of those densities (eq. 9-10) renormalised per part."""
@@ -191,7 +156,7 @@ def test_td3_caher_resumes_with_curiosity_state(tmp_path, demos):
     from omegaconf import OmegaConf
 
     run_dir = tmp_path / "run"
-    cli(["algo=td3_caher", "task=push", f"demos.path={demos}", *TINY, f"hydra.run.dir={run_dir}"], tmp_path)
+    cli(["algo=td3_caher", "task=push", f"demos.path={demos}", *TINY, f"hydra.run.dir={run_dir}"])
     saved = checkpoint.load(run_dir / "checkpoint.pt")["algo"]
     cfg = OmegaConf.to_object(load_saved(run_dir / "config.yaml"))
     env = make_env(cfg.task.env_id)
@@ -212,12 +177,12 @@ def test_td3_caher_resumes_with_curiosity_state(tmp_path, demos):
     ra, rd = ranks[:4], ranks[4:]
     np.testing.assert_allclose(pr.probs("agent"), ra / ra.sum(), rtol=1e-12)
     np.testing.assert_allclose(pr.probs("demo"), rd / rd.sum(), rtol=1e-12)
-    cli([f"resume={run_dir}", "train.epochs=2", f"hydra.run.dir={tmp_path}/h2"], tmp_path)
+    cli([f"resume={run_dir}", "train.epochs=2", f"hydra.run.dir={tmp_path}/h2"])
     df = runs(tmp_path)
     assert len(df) == 1 and df["metrics.env_steps"][0] == 2 * 4 * 50 and df["status"][0] == "FINISHED"
 
 
-def test_killed_run_continues_from_last_checkpoint(tmp_path):
+def test_killed_run_continues_from_last_checkpoint(tmp_path, cli, run_python):
     import os
     import signal
     import time
@@ -226,8 +191,8 @@ def test_killed_run_continues_from_last_checkpoint(tmp_path):
     args = ["algo=td3_her", "task=reach", "train.epochs=30", "train.episodes_per_epoch=4", "train.updates_per_cycle=5",
             "train.eval_episodes=2", "train.progress=false", "train.vector_env=process", f"hydra.run.dir={run_dir}",
             f"mlflow.tracking_uri=sqlite:///{tmp_path}/mlruns.db"]
-    p = subprocess.Popen([sys.executable, "-m", "experiments.train", *args], cwd=tmp_path, env=env_with_root(),
-                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    p = run_python("-m", "experiments.train", *args, cwd=tmp_path,
+                   popen=dict(stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
     deadline = time.time() + 300
     while not (run_dir / "checkpoint.pt").exists() and time.time() < deadline and p.poll() is None:
         time.sleep(0.2)
@@ -248,7 +213,7 @@ def test_killed_run_continues_from_last_checkpoint(tmp_path):
 
     done = checkpoint.load(run_dir / "checkpoint.pt")["progress"]["epoch"]
     assert 1 <= done < 30
-    cli([f"resume={run_dir}", "train.epochs=" + str(done + 1), f"hydra.run.dir={tmp_path}/h2"], tmp_path)
+    cli([f"resume={run_dir}", "train.epochs=" + str(done + 1), f"hydra.run.dir={tmp_path}/h2"])
     df = runs(tmp_path)
     assert len(df) == 1 and df["status"][0] == "FINISHED"
     client = mlflow.tracking.MlflowClient()
@@ -256,6 +221,7 @@ def test_killed_run_continues_from_last_checkpoint(tmp_path):
     assert steps[-1] == done + 1 and df["metrics.env_steps"][0] == (done + 1) * 4 * 50
 
 
+@pytest.mark.fast
 def test_resuming_a_run_saved_before_fit_demos_keeps_its_density_fit(tmp_path):
     """Runs saved before ``caher.fit_demos`` existed fitted on demos too; resume must not switch them."""
     from omegaconf import OmegaConf
@@ -274,7 +240,8 @@ def test_resuming_a_run_saved_before_fit_demos_keeps_its_density_fit(tmp_path):
     assert OmegaConf.structured(Config).caher.fit_demos is False  # new runs: Algorithm 1, line 27
 
 
-def test_sigterm_to_the_process_group_stops_at_a_safe_point_and_the_resumed_curve_is_exact(tmp_path):
+def test_sigterm_to_the_process_group_stops_at_a_safe_point_and_the_resumed_curve_is_exact(tmp_path, cli,
+                                                                                              run_python):
     import json
     import os
     import signal
@@ -284,9 +251,9 @@ def test_sigterm_to_the_process_group_stops_at_a_safe_point_and_the_resumed_curv
             "train.eval_episodes=2", "train.progress=false", "train.torch_threads=1", "train.vector_env=process"]
     run_dir = tmp_path / "run"
     uri = f"sqlite:///{tmp_path}/mlruns.db"
-    cmd = [sys.executable, "-m", "experiments.train", *args, f"hydra.run.dir={run_dir}", f"mlflow.tracking_uri={uri}"]
-    proc = subprocess.Popen(cmd, cwd=tmp_path, env=env_with_root(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                            text=True, start_new_session=True)
+    proc = run_python("-m", "experiments.train", *args, f"hydra.run.dir={run_dir}", f"mlflow.tracking_uri={uri}",
+                      cwd=tmp_path,
+                      popen=dict(stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True))
     status = run_dir / "status.json"
     deadline = time.time() + 300
     while time.time() < deadline and not (status.is_file() and json.loads(status.read_text())["epoch"] >= 1):
@@ -299,8 +266,8 @@ def test_sigterm_to_the_process_group_stops_at_a_safe_point_and_the_resumed_curv
     assert "Traceback" not in out
     df = runs(tmp_path)
     assert df["status"][0] == "KILLED" and df["tags.caher.stopped_by"][0] == "SIGTERM"
-    cli([f"resume={run_dir}", f"hydra.run.dir={tmp_path}/resume-hydra"], tmp_path)
-    cli([*args, f"hydra.run.dir={tmp_path}/whole", "mlflow.experiment=whole"], tmp_path)
+    cli([f"resume={run_dir}", f"hydra.run.dir={tmp_path}/resume-hydra"])
+    cli([*args, f"hydra.run.dir={tmp_path}/whole", "mlflow.experiment=whole"])
     client = mlflow.tracking.MlflowClient()
     resumed = runs(tmp_path)
     whole = mlflow.search_runs(experiment_names=["whole"])
@@ -311,9 +278,9 @@ def test_sigterm_to_the_process_group_stops_at_a_safe_point_and_the_resumed_curv
         assert a == b and [s for s, _ in a] == [1, 2, 3], key
 
 
-def test_a_diverged_run_fails_with_the_reason_in_a_tag(tmp_path):
+def test_a_diverged_run_fails_with_the_reason_in_a_tag(tmp_path, cli):
     p = cli(["algo=td3_her", "task=reach", *TINY, "agent.lr_critic=1e30", "agent.lr_actor=1e30",
-             f"hydra.run.dir={tmp_path}/run"], tmp_path, check=False)
+             f"hydra.run.dir={tmp_path}/run"], check=False)
     assert p.returncode != 0
     df = runs(tmp_path)
     assert df["status"][0] == "FAILED" and "not finite" in df["tags.caher.failure"][0]
@@ -322,9 +289,8 @@ def test_a_diverged_run_fails_with_the_reason_in_a_tag(tmp_path):
     assert json.loads((tmp_path / "run" / "status.json").read_text())["status"] == "FAILED"
 
 
-def test_help_names_the_app_and_only_real_choices():
-    p = subprocess.run([sys.executable, "-m", "experiments.train", "--help"], capture_output=True, text=True,
-                       cwd=Path(__file__).parents[1], timeout=120)
+def test_help_names_the_app_and_only_real_choices(run_python):
+    p = run_python("-m", "experiments.train", "--help", timeout=120)
     assert p.returncode == 0 and p.stdout.startswith("caher-train: ")
     assert "powered by Hydra" not in p.stdout and "schema" not in p.stdout.split("== Config ==")[0]
     assert "task: pick_and_place, push, reach\n" in p.stdout

@@ -1,0 +1,90 @@
+"""caher.identity: what identifies a run and what its run dir holds, in one place that every command reads."""
+
+import ast
+import re
+from pathlib import Path
+
+import pytest
+from omegaconf import OmegaConf
+
+from caher import identity
+from caher.config import Config
+
+ROOT = Path(__file__).parents[1]
+pytestmark = pytest.mark.fast
+_UNSET = object()
+
+
+def test_every_command_defaults_to_the_one_tracking_uri():
+    from caher.config import MlflowConfig
+    from experiments import sweep, tune
+    from reports import gather
+
+    uri = identity.DEFAULT_TRACKING_URI
+    assert MlflowConfig().tracking_uri == uri
+    assert sweep.OPTIONS["tracking_uri"] == uri and sweep.HELP["tracking_uri"][0] == uri
+    assert tune.OPTIONS["tracking_uri"] == uri
+    assert gather.DEFAULT_URI == uri
+    # make cannot import it: the Makefile writes it out once, and make mlflow-ui uses that
+    (store,) = re.findall(r"^MLFLOW_STORE := (\S+)$", (ROOT / "Makefile").read_text(), re.M)
+    assert store == uri
+
+
+def test_the_key_lists_name_real_config_keys_and_a_resume_never_makes_another_run():
+    cfg = OmegaConf.structured(Config(algo="td3_caher"))
+    for key in (*identity.VOLATILE, *identity.RESUMABLE, *identity.LEGACY_DEFAULTS):
+        assert OmegaConf.select(cfg, key, default=_UNSET, throw_on_missing=False) is not _UNSET, key
+    # a key a resume may change must not identify the run, else the resumed run would be "changed" for a sweep
+    assert set(identity.RESUMABLE) <= set(identity.VOLATILE)
+    for key, old in identity.LEGACY_DEFAULTS.items():
+        assert OmegaConf.select(cfg, key) != old  # else it would need no legacy default
+
+
+def test_comparable_drops_the_volatile_keys_only():
+    from experiments.train import compose
+
+    base = OmegaConf.structured(compose(["algo=td3_her", "task=reach"]))
+
+    def with_(key, value):
+        cfg = base.copy()
+        OmegaConf.update(cfg, key, value, merge=False)
+        return identity.comparable(OmegaConf.to_object(cfg))
+
+    a = identity.comparable(OmegaConf.to_object(base))
+    for key, value in (("device", "cpu"), ("train.epochs", 7), ("train.torch_threads", 2), ("mlflow.experiment", "x"),
+                       ("run_dir", "/tmp/r"), ("demos.data_dir", "/elsewhere"), ("train.seeds_per_process", 3)):
+        assert with_(key, value) == a, key
+    for key, value in (("agent.tau", 0.1), ("seed", 1), ("train.eval_episodes", 3), ("demos.count", 20)):
+        assert with_(key, value) != a, key
+
+
+def test_cell_key_names_the_grid_cell_and_runs_without_demos_share_one():
+    from experiments.train import compose
+
+    assert identity.cell_key(compose(["algo=td3_caher", "task=push"])) == "td3_caher/push/high/n2000/r1:1/l1"
+    plain = {identity.cell_key(compose(["algo=ddpg_her", "task=push", f"demos.ratio={r}", f"demos.quality={q}"]))
+             for r, q in (("'1:1'", "high"), ("'1:3'", "low"))}
+    assert plain == {"ddpg_her/push/none/n0/r-/l1"}
+
+
+def test_a_run_is_resumable_from_its_checkpoint_or_the_one_kept_before_it(tmp_path):
+    assert not identity.resumable(tmp_path)
+    prev = tmp_path / (identity.CHECKPOINT_FILE + identity.PREV_SUFFIX)
+    prev.write_bytes(b"x")
+    assert identity.resumable(tmp_path)  # the latest cut off: caher.checkpoint.load falls back to it
+    from caher import checkpoint
+
+    assert checkpoint.prev_path(tmp_path / identity.CHECKPOINT_FILE) == prev
+    assert checkpoint.sidecar(prev).name == identity.CHECKPOINT_FILE + identity.PREV_SUFFIX + identity.CHECKSUM_SUFFIX
+
+
+def test_the_core_imports_nothing_of_the_commands_or_the_reports():
+    """caher/ is the library; experiments/ (the commands) and reports/ are built on it, never the other way."""
+    bad = []
+    for f in sorted((ROOT / "caher").rglob("*.py")):
+        for node in ast.walk(ast.parse(f.read_text(), str(f))):
+            names = ([a.name for a in node.names] if isinstance(node, ast.Import)
+                     else [node.module or ""] if isinstance(node, ast.ImportFrom) and node.level == 0 else [])
+            bad += [f"{f.relative_to(ROOT)}:{node.lineno} {n}" for n in names
+                    if n.split(".")[0] in ("experiments", "reports")]
+    assert bad == []
