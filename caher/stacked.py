@@ -28,7 +28,7 @@ import numpy as np
 import torch
 
 from . import checkpoint
-from .agent import _adam, actor_loss, bc_loss, td_target
+from .agent import Agent, _adam, actor_loss, bc_loss, td_target
 from .algos import OffPolicy
 from .buffers import to_torch
 from .collect import ProcessEpisodeBatch, StackedNumpyPolicy, explore_seed, run_episodes
@@ -286,6 +286,8 @@ class StackedAgent:
             torch._foreach_lerp_(list(target.parameters()), list(online.parameters()), tau)
         self._refresh_targets()
 
+    end_cycle = Agent.end_cycle  # the one rule of agent.target_update=cycle, on this class's soft_update
+
     def collection_policy(self, owner) -> StackedNumpyPolicy:
         """A numpy snapshot of every seed's actor and normalisers, rows acted on by seed ``owner[i]``."""
         def f64(t):
@@ -330,8 +332,7 @@ class SeedStack:
                 if k in info:
                     sums[k] = sums.get(k, 0.0) + info[k]
                     counts[k] = counts.get(k, 0) + 1
-        if self.agent.cfg.target_update == "cycle":  # caher.agent.Agent.end_cycle
-            self.agent.soft_update()
+        self.agent.end_cycle()
         sums = {k: v.cpu() for k, v in sums.items()}
         return [{**{k: float(v[j]) / counts[k] for k, v in sums.items()}, **algo.replay.stats()}
                 for j, algo in enumerate(self.algos)]
