@@ -42,7 +42,9 @@ value), ``disc_loss`` (logistic loss), ``disc_gp`` (gradient penalty, unweighted
 (on the demo + agent batches, before each D step), ``disc_expert`` and ``disc_agent`` (mean D on
 each), ``gail_reward`` (mean reward of the rollout), ``entropy``, ``approx_kl`` (before each
 minibatch step that ran), ``clip_frac``, ``ppo_frac`` (share of the planned minibatch steps that ran: 1
-without a KL stop) and ``policy_std`` (all logged as ``train/<key>``).
+without a KL stop), ``policy_std`` and, in the run's first iteration only, ``bc_mse_start`` and
+``bc_mse_end`` (the BC start's MSE to the demo actions before and after it, with ``bc_steps`` > 0)
+(all logged as ``train/<key>``).
 
 Why a PPO of our own and not SB3's: the ``imitation`` library cannot be installed beside
 gymnasium 1.x and its GAIL rejects dict observations; SB3's PPO installs, but it owns the env loop
@@ -82,6 +84,14 @@ target_kl         0.0      0 = no KL stop, the behaviour of runs saved before th
                            the preset sets 0.01: OpenAI baselines' GAIL (TRPO) max_kl 0.01.
                            Without it PPO's per-rollout KL grew from 0.07 to 2.2 on Push while
                            the policy std collapsed (docs/presets.md#gail)
+bc_steps          0        (not in the preset: ``+extra.bc_steps=10000`` turns it on) Adam steps
+                           of behaviour cloning of the policy mean on the demos before
+                           the first rollout (0 = none). OpenAI baselines' GAIL offers it as
+                           ``--pretrained`` with ``BC_max_iter`` 1e4; its own Adam at
+                           ``agent.lr_actor``, MSE of mu(x) to the demo actions; log sigma, value
+                           and discriminator are not touched
+bc_batch          128      demo transitions per BC step (OpenAI baselines' behavior_clone:
+                           ``optim_batch_size`` 128)
 ================  =======  ==================================================================
 
 and in the preset ``agent.learner=ppo``, ``agent.lr_actor=agent.lr_critic=3e-4`` (PPO Table 3),
@@ -119,6 +129,8 @@ DEFAULTS = {
     "disc_lr": 3e-4,
     "grad_penalty": 10.0,
     "target_kl": 0.0,
+    "bc_steps": 0,
+    "bc_batch": 128,
 }
 
 EP_KEYS = ("observation", "achieved_goal", "desired_goal", "action", "raw_action")
@@ -214,12 +226,13 @@ class GAIL:
 
     def __init__(self, cfg, spec: EnvSpec, reward_fn, device: torch.device, demos: dict | None = None):
         self.opts = o = parse_extra(cfg.extra, DEFAULTS, "gail")
-        for k in ("rollout_episodes", "ppo_epochs", "minibatch", "disc_batch"):
+        for k in ("rollout_episodes", "ppo_epochs", "minibatch", "disc_batch", "bc_batch"):
             if o[k] < 1:
                 raise ValueError(f"extra.{k}={o[k]} must be >= 1")
-        if o["init_std"] <= 0 or o["clip"] <= 0 or min(o["grad_penalty"], o["disc_steps"], o["target_kl"]) < 0:
-            raise ValueError("extra.init_std and extra.clip must be > 0, extra.grad_penalty, extra.disc_steps and "
-                             "extra.target_kl >= 0")
+        if o["init_std"] <= 0 or o["clip"] <= 0 or min(o["grad_penalty"], o["disc_steps"], o["target_kl"],
+                                                       o["bc_steps"]) < 0:
+            raise ValueError("extra.init_std and extra.clip must be > 0, extra.grad_penalty, extra.disc_steps, "
+                             "extra.target_kl and extra.bc_steps >= 0")
         if demos is None:
             raise ValueError("impl=gail imitates demonstrations: set demos.count (e.g. demos.count=2000) or demos.path")
         self.cfg, self.spec, self.device = cfg, spec, device
@@ -232,9 +245,31 @@ class GAIL:
         self.demo_goal = demos["desired_goal"][:, :T].reshape(-1, spec.goal_dim).astype(np.float32)
         self.demo_act = demos["action"].reshape(-1, spec.act_dim).astype(np.float32)
         self.agent.update_normalizers(demos)
+        self.bc_loss = self.behaviour_clone(o["bc_steps"], o["bc_batch"], cfg.seed) if o["bc_steps"] else None
         self.rollout_episodes = max(1, min(o["rollout_episodes"], cfg.train.episodes_per_epoch))
         self.buffer: list[dict[str, np.ndarray]] = []
         self._pending: list[np.ndarray] = []  # unclipped sampled actions of the rollout in progress
+
+    def behaviour_clone(self, steps: int, batch: int, seed: int) -> tuple[float, float]:
+        """Fit the policy mean to the demo actions, ``min E ||mu(x) - a_demo||^2``, by ``steps`` Adam steps
+        of ``batch`` demo transitions (OpenAI baselines gail/behavior_clone.py, run before GAIL when
+        ``--pretrained``). Its own Adam and index stream, so PPO's optimiser and the run's RNGs start as
+        without it. Returns the MSE over all demo transitions before and after."""
+        ag = self.agent
+        x = ag.inputs(self.demo_obs, self.demo_goal)
+        a = torch.as_tensor(self.demo_act, device=self.device)
+        opt = torch.optim.Adam(ag.actor.parameters(), lr=self.cfg.agent.lr_actor)
+        rng = np.random.default_rng([seed, 7])
+        with torch.no_grad():
+            before = float(F.mse_loss(ag.actor(x), a))
+        for _ in range(steps):
+            i = torch.as_tensor(rng.integers(0, len(a), min(batch, len(a))), device=self.device)
+            loss = F.mse_loss(ag.actor(x[i]), a[i])
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+        with torch.no_grad():
+            return before, float(F.mse_loss(ag.actor(x), a))
 
     # -- acting --------------------------------------------------------------------------------
     def collection_policy(self) -> None:
@@ -329,6 +364,7 @@ class GAIL:
         if n_updates <= 0 or self.buffered < self.rollout_episodes:
             return {}
         o, ag, T = self.opts, self.agent, self.spec.horizon
+        first = ag.updates == 0
         x, x_last, a_env, a_raw, cat, E = self._rollout_tensors()
         stats: dict[str, list[float]] = {}
 
@@ -390,6 +426,8 @@ class GAIL:
         out["gail_reward"] = float(r.mean())
         out["ppo_frac"] = steps / planned
         out["policy_std"] = float(ag.log_std.detach().exp().mean())
+        if first and self.bc_loss is not None:  # the run's first PPO iteration: what the BC start did
+            out["bc_mse_start"], out["bc_mse_end"] = self.bc_loss
         return out
 
     # -- rest of the protocol -------------------------------------------------------------------

@@ -643,3 +643,38 @@ def test_gail_needs_demos():
     cfg = compose(["algo=gail", "demos.count=0"])
     with pytest.raises(ValueError, match="demos"):
         GAIL(cfg, SPEC, dist_reward, torch.device("cpu"))
+
+
+def test_gail_bc_start_fits_the_policy_mean_to_the_demo_actions_and_nothing_else(demo_files):
+    """extra.bc_steps=n: n Adam steps on ||mu(x) - a_demo||^2 before the first rollout shrink the mean's MSE to
+    the demo actions; log sigma, value and discriminator stay as at bc_steps=0 (same seed), and the first PPO
+    iteration logs the two MSEs."""
+    from caher import demos
+
+    env = make_env("FetchPush-v4")
+    spec, rew = EnvSpec.of(env), reward_fn(env)
+    env.close()
+    eps, _ = demos.load(demo_files["push"], env_spec=spec)
+    g = {n: GAIL(compose(["algo=gail", "task=push", f"demos.path={demo_files['push']}", f"+extra.bc_steps={n}"]),
+                 spec, rew, torch.device("cpu"), eps) for n in (0, 300)}
+    x = g[0].agent.inputs(g[0].demo_obs, g[0].demo_goal)
+    a = torch.as_tensor(g[0].demo_act)
+    with torch.no_grad():
+        mse = {n: float(torch.nn.functional.mse_loss(g[n].agent.actor(x), a)) for n in g}
+    before, after = g[300].bc_loss
+    assert g[0].bc_loss is None and before == pytest.approx(mse[0], rel=1e-5) and after == pytest.approx(mse[300])
+    assert after < 0.5 * before
+    for k in ("value", "disc"):
+        assert_same_state(getattr(g[0].agent, k).state_dict(), getattr(g[300].agent, k).state_dict(), k)
+    torch.testing.assert_close(g[0].agent.log_std, g[300].agent.log_std)
+    batch = EpisodeBatch("FetchPush-v4", 2)
+    r = np.random.default_rng(5)
+    rollout = [batch.rollout(lambda o, ag, goal: r.uniform(-1, 1, (o.shape[0], 4)), [40 + 2 * k, 41 + 2 * k])
+               for k in range(10)]
+    batch.close()
+    logs = []
+    for _ in range(2):
+        g[300].buffer = [{**{k: ep[k] for k in ("observation", "achieved_goal", "desired_goal", "action")},
+                          "raw_action": ep["action"]} for ep in rollout]
+        logs.append(g[300].train(1))
+    assert (logs[0]["bc_mse_start"], logs[0]["bc_mse_end"]) == (before, after) and "bc_mse_end" not in logs[1]
