@@ -88,10 +88,12 @@ bc_steps          0        (not in the preset: ``+extra.bc_steps=10000`` turns i
                            of behaviour cloning of the policy mean on the demos before
                            the first rollout (0 = none). OpenAI baselines' GAIL offers it as
                            ``--pretrained`` with ``BC_max_iter`` 1e4; its own Adam at
-                           ``agent.lr_actor``, MSE of mu(x) to the demo actions; log sigma, value
-                           and discriminator are not touched
+                           ``agent.lr_actor``, MSE of mu(x) to the demo actions (``bc_std``);
+                           value and discriminator are not touched
 bc_batch          128      demo transitions per BC step (OpenAI baselines' behavior_clone:
                            ``optim_batch_size`` 128)
+bc_std            false    true: BC as baselines' behavior_clone does it, on a sampled action, so
+                           it shrinks log sigma too; false: the mean alone
 ================  =======  ==================================================================
 
 and in the preset ``agent.learner=ppo``, ``agent.lr_actor=agent.lr_critic=3e-4`` (PPO Table 3),
@@ -131,6 +133,7 @@ DEFAULTS = {
     "target_kl": 0.0,
     "bc_steps": 0,
     "bc_batch": 128,
+    "bc_std": False,
 }
 
 EP_KEYS = ("observation", "achieved_goal", "desired_goal", "action", "raw_action")
@@ -245,26 +248,36 @@ class GAIL:
         self.demo_goal = demos["desired_goal"][:, :T].reshape(-1, spec.goal_dim).astype(np.float32)
         self.demo_act = demos["action"].reshape(-1, spec.act_dim).astype(np.float32)
         self.agent.update_normalizers(demos)
-        self.bc_loss = self.behaviour_clone(o["bc_steps"], o["bc_batch"], cfg.seed) if o["bc_steps"] else None
+        self.bc_loss = (self.behaviour_clone(o["bc_steps"], o["bc_batch"], cfg.seed, o["bc_std"])
+                        if o["bc_steps"] else None)
         self.rollout_episodes = max(1, min(o["rollout_episodes"], cfg.train.episodes_per_epoch))
         self.buffer: list[dict[str, np.ndarray]] = []
         self._pending: list[np.ndarray] = []  # unclipped sampled actions of the rollout in progress
 
-    def behaviour_clone(self, steps: int, batch: int, seed: int) -> tuple[float, float]:
-        """Fit the policy mean to the demo actions, ``min E ||mu(x) - a_demo||^2``, by ``steps`` Adam steps
-        of ``batch`` demo transitions (OpenAI baselines gail/behavior_clone.py, run before GAIL when
-        ``--pretrained``). Its own Adam and index stream, so PPO's optimiser and the run's RNGs start as
-        without it. Returns the MSE over all demo transitions before and after."""
+    def behaviour_clone(self, steps: int, batch: int, seed: int, with_std: bool = False) -> tuple[float, float]:
+        """Fit the policy to the demo actions by ``steps`` Adam steps of ``batch`` demo transitions (OpenAI
+        baselines gail/behavior_clone.py, run before GAIL when ``--pretrained``). ``with_std=False``: the mean
+        alone, ``min E ||mu(x) - a_demo||^2``. ``with_std=True``: baselines' own loss, the squared error of a
+        *sampled* action ``mu(x) + sigma * eps`` (their ``loss = mean(square(ac - pi.ac))`` with
+        ``stochastic=True``), whose expectation ``||mu - a||^2 + ||sigma||^2`` also shrinks log sigma. Its own
+        Adam and random streams, so PPO's optimiser and the run's RNGs start as without it. Returns the
+        mean's MSE over all demo transitions before and after."""
         ag = self.agent
         x = ag.inputs(self.demo_obs, self.demo_goal)
         a = torch.as_tensor(self.demo_act, device=self.device)
-        opt = torch.optim.Adam(ag.actor.parameters(), lr=self.cfg.agent.lr_actor)
+        params = [*ag.actor.parameters(), *([ag.log_std] if with_std else [])]
+        opt = torch.optim.Adam(params, lr=self.cfg.agent.lr_actor)
         rng = np.random.default_rng([seed, 7])
+        gen = torch.Generator(device=self.device)
+        gen.manual_seed(seed + 7)
         with torch.no_grad():
             before = float(F.mse_loss(ag.actor(x), a))
         for _ in range(steps):
             i = torch.as_tensor(rng.integers(0, len(a), min(batch, len(a))), device=self.device)
-            loss = F.mse_loss(ag.actor(x[i]), a[i])
+            pred = ag.actor(x[i])
+            if with_std:
+                pred = pred + ag.log_std.exp() * torch.randn(pred.shape, generator=gen, device=self.device)
+            loss = F.mse_loss(pred, a[i])
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()

@@ -678,3 +678,21 @@ def test_gail_bc_start_fits_the_policy_mean_to_the_demo_actions_and_nothing_else
                           "raw_action": ep["action"]} for ep in rollout]
         logs.append(g[300].train(1))
     assert (logs[0]["bc_mse_start"], logs[0]["bc_mse_end"]) == (before, after) and "bc_mse_end" not in logs[1]
+
+
+def test_gail_bc_with_std_is_baselines_sampled_action_loss_and_shrinks_log_std(demo_files):
+    """extra.bc_std=true: the BC loss is on mu(x) + sigma * eps (OpenAI baselines' behavior_clone), so log sigma
+    falls from init_std as the mean's MSE does; without it log sigma stays at init_std."""
+    from caher import demos
+
+    env = make_env("FetchPush-v4")
+    spec, rew = EnvSpec.of(env), reward_fn(env)
+    env.close()
+    eps, _ = demos.load(demo_files["push"], env_spec=spec)
+    g = {b: GAIL(compose(["algo=gail", "task=push", f"demos.path={demo_files['push']}", "+extra.bc_steps=300",
+                          f"+extra.bc_std={str(b).lower()}"]), spec, rew, torch.device("cpu"), eps)
+         for b in (False, True)}
+    std = {b: g[b].agent.log_std.detach().exp() for b in g}
+    torch.testing.assert_close(std[False], torch.full((4,), 0.5))
+    assert (std[True] < 0.5 * 0.95).all()  # Adam moves log sigma by at most ~lr per step: 300 x 3e-4
+    assert g[True].bc_loss[1] < 0.5 * g[True].bc_loss[0]
