@@ -696,3 +696,33 @@ def test_gail_bc_with_std_is_baselines_sampled_action_loss_and_shrinks_log_std(d
     torch.testing.assert_close(std[False], torch.full((4,), 0.5))
     assert (std[True] < 0.5 * 0.95).all()  # Adam moves log sigma by at most ~lr per step: 300 x 3e-4
     assert g[True].bc_loss[1] < 0.5 * g[True].bc_loss[0]
+
+
+def test_gail_ppo_step_climbs_a_known_reward(demo_files):
+    """The whole policy step (GAE, normalised advantages, clipped surrogate, KL stop) ascends its reward: with D's
+    reward replaced by -||a - 0.5||^2 (disc_steps=0), a few PPO iterations on the policy's own rollouts move the
+    mean action toward 0.5 on every dimension."""
+    from caher import demos
+
+    env = make_env("FetchPush-v4")
+    spec, rew = EnvSpec.of(env), reward_fn(env)
+    env.close()
+    eps, _ = demos.load(demo_files["push"], env_spec=spec)
+    g = GAIL(compose(["algo=gail", "task=push", f"demos.path={demo_files['push']}", "extra.disc_steps=0"]),
+             spec, rew, torch.device("cpu"), eps)
+    g.reward = lambda x, a: -((a - 0.5) ** 2).sum(-1)
+    x = g.agent.inputs(g.demo_obs, g.demo_goal)
+
+    def gap():
+        with torch.no_grad():
+            return (g.agent.actor(x) - 0.5).abs().mean(0)
+
+    before = gap()
+    batch = EpisodeBatch("FetchPush-v4", 2)
+    for it in range(4):
+        while g.buffered < g.rollout_episodes:
+            g.observe(batch.rollout(lambda o, ag, goal: g.act(o, ag, goal, explore=True), [100 + it * 20 + g.buffered,
+                                                                                          101 + it * 20 + g.buffered]))
+        assert g.train(1)["gail_reward"] < 0
+    batch.close()
+    assert (gap() < before - 0.05).all(), (before, gap())
