@@ -603,26 +603,38 @@ def test_gail_goal_normaliser_sees_desired_goals_only(gail_push, demo_files):
     np.testing.assert_allclose(fresh.agent.g_norm.mean, eps["desired_goal"].reshape(-1, 3).mean(0), rtol=1e-5)
 
 
-def test_gail_target_kl_stops_the_ppo_passes_before_a_step_past_it(demo_files):
-    """extra.target_kl=t: every minibatch step that runs starts within 1.5 t of the rollout's policy (SB3's PPO
-    early stop) and the passes end early; t=0 runs all ppo_epochs x N/minibatch steps and drifts past 1.5 t."""
+def push_gail(demo_files, *overrides) -> GAIL:
+    """A GAIL on Push with the fixture's 3 demos and these config overrides."""
     from caher import demos
 
     env = make_env("FetchPush-v4")
     spec, rew = EnvSpec.of(env), reward_fn(env)
     env.close()
     eps, _ = demos.load(demo_files["push"], env_spec=spec)
+    return GAIL(compose(["algo=gail", "task=push", f"demos.path={demo_files['push']}", *overrides]), spec, rew,
+                torch.device("cpu"), eps)
+
+
+def uniform_rollout(seed: int, first_env_seed: int) -> list[dict[str, np.ndarray]]:
+    """20 Push episodes of uniform random actions as GAIL buffers them (uniform actions: clipping leaves them, so
+    the raw actions are the actions)."""
     batch = EpisodeBatch("FetchPush-v4", 2)
-    r = np.random.default_rng(3)
-    rollout = [batch.rollout(lambda o, ag, goal: r.uniform(-1, 1, (o.shape[0], 4)), [20 + 2 * k, 21 + 2 * k])
-               for k in range(10)]
+    r = np.random.default_rng(seed)
+    eps = [batch.rollout(lambda o, ag, goal: r.uniform(-1, 1, (o.shape[0], 4)),
+                         [first_env_seed + 2 * k, first_env_seed + 1 + 2 * k]) for k in range(10)]
     batch.close()
+    return [{**{k: ep[k] for k in ("observation", "achieved_goal", "desired_goal", "action")},
+             "raw_action": ep["action"]} for ep in eps]
+
+
+def test_gail_target_kl_stops_the_ppo_passes_before_a_step_past_it(demo_files):
+    """extra.target_kl=t: every minibatch step that runs starts within 1.5 t of the rollout's policy (SB3's PPO
+    early stop) and the passes end early; t=0 runs all ppo_epochs x N/minibatch steps and drifts past 1.5 t."""
+    rollout = uniform_rollout(3, 20)
     out = {}
     for t in (0.0, 0.01):
-        g = GAIL(compose(["algo=gail", "task=push", f"demos.path={demo_files['push']}", f"extra.target_kl={t}"]),
-                 spec, rew, torch.device("cpu"), eps)
-        g.buffer = [{**{k: ep[k] for k in ("observation", "achieved_goal", "desired_goal", "action")},
-                     "raw_action": ep["action"]} for ep in rollout]  # uniform actions: clipping leaves them
+        g = push_gail(demo_files, f"extra.target_kl={t}")
+        g.buffer = list(rollout)
         out[t] = (g.train(1), g.updates)
     planned = 10 * (1000 // 64)
     (full, n_full), (kl, n_kl) = out[0.0], out[0.01]
@@ -649,14 +661,7 @@ def test_gail_bc_start_fits_the_policy_mean_to_the_demo_actions_and_nothing_else
     """extra.bc_steps=n: n Adam steps on ||mu(x) - a_demo||^2 before the first rollout shrink the mean's MSE to
     the demo actions; log sigma, value and discriminator stay as at bc_steps=0 (same seed), and the first PPO
     iteration logs the two MSEs."""
-    from caher import demos
-
-    env = make_env("FetchPush-v4")
-    spec, rew = EnvSpec.of(env), reward_fn(env)
-    env.close()
-    eps, _ = demos.load(demo_files["push"], env_spec=spec)
-    g = {n: GAIL(compose(["algo=gail", "task=push", f"demos.path={demo_files['push']}", f"+extra.bc_steps={n}"]),
-                 spec, rew, torch.device("cpu"), eps) for n in (0, 300)}
+    g = {n: push_gail(demo_files, f"+extra.bc_steps={n}") for n in (0, 300)}
     x = g[0].agent.inputs(g[0].demo_obs, g[0].demo_goal)
     a = torch.as_tensor(g[0].demo_act)
     with torch.no_grad():
@@ -667,15 +672,10 @@ def test_gail_bc_start_fits_the_policy_mean_to_the_demo_actions_and_nothing_else
     for k in ("value", "disc"):
         assert_same_state(getattr(g[0].agent, k).state_dict(), getattr(g[300].agent, k).state_dict(), k)
     torch.testing.assert_close(g[0].agent.log_std, g[300].agent.log_std)
-    batch = EpisodeBatch("FetchPush-v4", 2)
-    r = np.random.default_rng(5)
-    rollout = [batch.rollout(lambda o, ag, goal: r.uniform(-1, 1, (o.shape[0], 4)), [40 + 2 * k, 41 + 2 * k])
-               for k in range(10)]
-    batch.close()
+    rollout = uniform_rollout(5, 40)
     logs = []
     for _ in range(2):
-        g[300].buffer = [{**{k: ep[k] for k in ("observation", "achieved_goal", "desired_goal", "action")},
-                          "raw_action": ep["action"]} for ep in rollout]
+        g[300].buffer = list(rollout)
         logs.append(g[300].train(1))
     assert (logs[0]["bc_mse_start"], logs[0]["bc_mse_end"]) == (before, after) and "bc_mse_end" not in logs[1]
 
@@ -683,15 +683,7 @@ def test_gail_bc_start_fits_the_policy_mean_to_the_demo_actions_and_nothing_else
 def test_gail_bc_with_std_is_baselines_sampled_action_loss_and_shrinks_log_std(demo_files):
     """extra.bc_std=true: the BC loss is on mu(x) + sigma * eps (OpenAI baselines' behavior_clone), so log sigma
     falls from init_std as the mean's MSE does; without it log sigma stays at init_std."""
-    from caher import demos
-
-    env = make_env("FetchPush-v4")
-    spec, rew = EnvSpec.of(env), reward_fn(env)
-    env.close()
-    eps, _ = demos.load(demo_files["push"], env_spec=spec)
-    g = {b: GAIL(compose(["algo=gail", "task=push", f"demos.path={demo_files['push']}", "+extra.bc_steps=300",
-                          f"+extra.bc_std={str(b).lower()}"]), spec, rew, torch.device("cpu"), eps)
-         for b in (False, True)}
+    g = {b: push_gail(demo_files, "+extra.bc_steps=300", f"+extra.bc_std={str(b).lower()}") for b in (False, True)}
     std = {b: g[b].agent.log_std.detach().exp() for b in g}
     torch.testing.assert_close(std[False], torch.full((4,), 0.5))
     assert (std[True] < 0.5 * 0.95).all()  # Adam moves log sigma by at most ~lr per step: 300 x 3e-4
@@ -702,14 +694,7 @@ def test_gail_ppo_step_climbs_a_known_reward(demo_files):
     """The whole policy step (GAE, normalised advantages, clipped surrogate, KL stop) ascends its reward: with D's
     reward replaced by -||a - 0.5||^2 (disc_steps=0), a few PPO iterations on the policy's own rollouts move the
     mean action toward 0.5 on every dimension."""
-    from caher import demos
-
-    env = make_env("FetchPush-v4")
-    spec, rew = EnvSpec.of(env), reward_fn(env)
-    env.close()
-    eps, _ = demos.load(demo_files["push"], env_spec=spec)
-    g = GAIL(compose(["algo=gail", "task=push", f"demos.path={demo_files['push']}", "extra.disc_steps=0"]),
-             spec, rew, torch.device("cpu"), eps)
+    g = push_gail(demo_files, "extra.disc_steps=0")
     g.reward = lambda x, a: -((a - 0.5) ** 2).sum(-1)
     x = g.agent.inputs(g.demo_obs, g.demo_goal)
 
