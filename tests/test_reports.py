@@ -465,3 +465,5 @@ def test_epochs_table_gives_each_cells_success_at_the_epochs_with_a_t_interval_o
     assert md[3] == "| `b/push` | 0.50 (n=1) | - |"  # one seed: no interval; epoch 3 not reached
     windowed = epochs_table_md(pd.DataFrame(rows), [3], StatsConfig(), window=2).splitlines()
     assert windowed[0] == "| cell | epochs 2-3 |" and windowed[2].startswith("| `a/push` | 0.60 [")  # (0.5+0.7+0.6)/3
+    peer = pd.DataFrame([{"cell": "", "algo": "sb3_ddpg_her", "task": "push", "seed": 0, "epoch": 1, "success": 0.1}])
+    assert epochs_table_md(peer, [1], StatsConfig()).splitlines()[2] == "| `sb3_ddpg_her/push` | 0.10 (n=1) |"

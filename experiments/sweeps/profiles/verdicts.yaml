@@ -9,7 +9,10 @@
 # - 15 epochs on PickAndPlace: in that screen td3_caher (TD3's tau) averaged 0.87 over epochs 8-10 and 0.90
 #   over epochs 13-15, 0.85 over 18-20: flat after about epoch 12.
 # - 12 epochs on Push: under the curves protocol Push is flat from about epoch 8 (0.92, 0.89, 0.92 over
-#   epochs 8-10); the Table 1 cells of this profile are the check at 40 updates per cycle, so run table1 first.
+#   epochs 8-10).
+# - Checked on this profile's own Table 1 cells (td3_caher, 5 seeds, reports/results/verdicts/table1/;
+#   `caher-report curves --window 3`): PickAndPlace 0.82 / 0.91 / 0.90 over epochs 7-9 / 10-12 / 13-15,
+#   Push 0.86 / 0.91 over epochs 7-9 / 10-12: both flat over their last 6 epochs, within the intervals.
 # - 20 eval episodes (as quick): the verdicts compare env steps to a threshold of the EMA-smoothed curve, where
 #   20 episodes' noise (+-0.1) is averaged over epochs; 100 would add a fifth of each epoch's env steps.
 # - seeds_per_job 5: a td3_caher, ddpg or ddpg_her cell's 5 seeds in one process (docs/stacked.md);
