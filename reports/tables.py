@@ -494,6 +494,6 @@ def epochs_table_md(df: pd.DataFrame, at: list[int], cfg, window: int = 1) -> st
                 continue
             p, lo, hi = interval(x.to_numpy(), cfg)
             cols.append(f"{p:.2f} [{lo:.2f}, {hi:.2f}] (n={len(x)})" if np.isfinite(lo) else f"{p:.2f} (n={len(x)})")
-        label = cell or "/".join(str(rows[c].iloc[0]) for c in ("algo", "task") if c in rows and rows[c].iloc[0])
-        out.append(f"| `{label}` | " + " | ".join(cols) + " |")  # no cell: a peer's CSV (benchmarks/bench_sb3_her.py)
+        label = cell or f"{rows['algo'].iloc[0]}/{rows['task'].iloc[0]}"  # no cell: a peer's CSV (bench_sb3_her.py)
+        out.append(f"| `{label}` | " + " | ".join(cols) + " |")
     return "\n".join(out)
