@@ -145,10 +145,12 @@ def smoke_note(df: pd.DataFrame, profile: str) -> str | None:
 # ---- the report --------------------------------------------------------------------------------------------
 
 def build(df: pd.DataFrame, info: dict, out: Path, cfg: StatsConfig, trajectories: pd.DataFrame | None = None,
-          floor_path: Path | None = None, formats=("png", "pdf"), write_runs: bool = True) -> Report:
+          floor_path: Path | None = None, formats=("png", "pdf"), write_runs: bool = True,
+          sources: list[Path] | None = None) -> Report:
     """Write the tidy CSV, the tables (.md, .csv), the claims and Figures 2-15 under ``out``. ``trajectories``:
     the λ grid's trajectory table (reports.trajectories), or None where there is none; ``info["traj_missing"]``
-    then says how to make it."""
+    then says how to make it. ``write_runs`` false: the tidy CSV is not written; ``sources``, the CSVs it was read
+    from, stand for it in the index."""
     out.mkdir(parents=True, exist_ok=True)
     profile = info.get("profile", "PROFILE")
     floor_path = Path(floor_path) if floor_path is not None else floor_lib.DEFAULT_PATH
@@ -160,7 +162,7 @@ def build(df: pd.DataFrame, info: dict, out: Path, cfg: StatsConfig, trajectorie
     if write_runs:
         write_csv(df, out / "runs.csv")
     entries.append(Entry("table", "Tidy table: one row per (run, epoch)", "the input of every table and of Figures 2-13",
-                         [out / "runs.csv"]))
+                         [out / "runs.csv"] if write_runs or not sources else list(sources)))
     extras: list[str] = []
 
     # ---- Tables 1-2 and Figures 2-5

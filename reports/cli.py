@@ -56,6 +56,9 @@ def parser() -> argparse.ArgumentParser:
     e.add_argument("--unfinished", action="store_true",
                    help="also the runs not finished (RUNNING, KILLED, FAILED) with the epochs they logged, their "
                         "status column saying so: build and committed= still take FINISHED runs only")
+    e.add_argument("--experiment", metavar="GRID",
+                   help="only the runs of this grid's cells (table1, table2, demos, ratio, lambda): one CSV a grid, "
+                        "as reports/results/<profile>/<grid>/runs.csv")
     t = sub.add_parser("trajectories", parents=[store], help="write the λ grid's trajectory table (Figures 14-15)")
     t.add_argument("-o", "--output", required=True, help="path, e.g. reports/results/quick/trajectories.csv.gz")
     f = sub.add_parser("floor", help="compute the chance floor (zero action on the runs' eval episodes)")
@@ -196,9 +199,13 @@ def _build(args) -> None:
             traj = pd.concat([traj_lib.read(p) for p in found], ignore_index=True)
             traj_source = str(found[0]) if len(found) == 1 else ""
         profile_arg = profile if profile != "csv" else "PROFILE"
+        home = next((p.parent for p in paths if p.parent.name == "lambda"), paths[0].parent)  # the λ grid's own CSV
         info["traj_missing"] = (f"caher-report trajectories --profile {profile_arg} -o "
-                                f"{shown_path(paths[0].parent)}/{traj_lib.FILE}")
-        uri, write_runs = None, not (same and len(paths) == 1)
+                                f"{shown_path(home)}/{traj_lib.FILE}")
+        # a results folder built in place (--out an ancestor of its grids' CSVs) keeps those CSVs as its source:
+        # a union written beside them would hold every run twice
+        inside = [p for p in paths if out.resolve() in p.resolve().parents]
+        uri, write_runs = None, not (same and len(paths) == 1) and not inside
     else:
         if not args.profile:
             raise ReportError("build needs --profile (or --from CSV)")
@@ -216,7 +223,8 @@ def _build(args) -> None:
             info["traj_missing"] = f"make sweep-lambda PROFILE={profile}"  # the trainer logs eval/epoch_NNNN.npz
         write_runs = True
     info["traj_source"] = traj_source
-    report = build(df, info, out, cfg, trajectories=traj, floor_path=args.floor, formats=formats, write_runs=write_runs)
+    report = build(df, info, out, cfg, trajectories=traj, floor_path=args.floor, formats=formats, write_runs=write_runs,
+                   sources=paths if args.from_csv else None)
     html, _ = write(report)
     built = [e for e in report.entries if not e.missing]
     print(f"{len(built)} of {len(report.entries)} figures and tables built from {report.provenance['finished runs']} "
@@ -232,6 +240,12 @@ def _export(args) -> None:
     if not args.profile:
         raise ReportError("export needs --profile")
     df, info = gather(args.profile, _uri(args), unfinished=args.unfinished)
+    if args.experiment:
+        grids = sorted({g for v in df["experiments"] for g in str(v).split(",") if g})
+        df = df[df["experiments"].map(lambda v: args.experiment in str(v).split(","))]
+        if df.empty:
+            raise ReportError(f"--experiment {args.experiment}: no runs of that grid in {experiment_name(args.profile)}; "
+                              f"it has {', '.join(grids) or 'none'}")
     write_csv(df, args.output)
     skipped = ", ".join(f"{n} {s}" for s, n in sorted(info["skipped"].items())) or "none"
     by = df.groupby("status")["run_id"].nunique()

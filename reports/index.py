@@ -127,7 +127,7 @@ def write(report: Report) -> tuple[Path, Path]:
             h.append(f"<p class='missing'>{_code(e.note)}</p>")
             md += [f"*{e.note}*", ""]
         files = [p for p in e.files if p.exists()]
-        links = " · ".join(f"<a href='{_rel(p, out)}'>{p.suffix[1:]}: {p.name}</a>" for p in files)
+        links = " · ".join(f"<a href='{_rel(p, out)}'>{p.suffix[1:]}: {_rel(p, out)}</a>" for p in files)
         if e.kind in ("table", "claims"):
             h.append(e.html or "")
             if e.markdown:
@@ -140,7 +140,7 @@ def write(report: Report) -> tuple[Path, Path]:
             md += [f"![{p.stem}]({_rel(p, out)})" for p in pngs]
         h.append(f"<p class='note'>Files: {links}</p>")
         md.append("")
-        md.append("Files: " + ", ".join(f"[{p.name}]({_rel(p, out)})" for p in files))
+        md.append("Files: " + ", ".join(f"[{_rel(p, out)}]({_rel(p, out)})" for p in files))
     if clips_at == len(report.entries):
         md += clips_md
         h += clips_h

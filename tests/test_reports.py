@@ -294,6 +294,54 @@ def test_from_csv_and_trajectories_gives_the_same_report(built, store, tmp_path)
     assert "no trajectory table" in (out2 / "claims.md").read_text()
 
 
+def test_one_csv_a_grid_builds_its_results_folder_in_place_and_the_readme_counts_each_grids_time(
+        built, store, tmp_path, capsys):
+    uri, _, floor = store
+    results = tmp_path / PROFILE
+    grids = ("table1", "table2", "demos", "ratio", "lambda")
+    for g in grids:
+        assert main(["export", "--profile", PROFILE, "--tracking-uri", uri, "--experiment", g,
+                     "-o", str(results / g / "runs.csv")]) == 0
+    assert main(["trajectories", "--profile", PROFILE, "--tracking-uri", uri,
+                 "-o", str(results / "lambda" / "trajectories.csv.gz")]) == 0
+    capsys.readouterr()
+    csvs = {g: pd.read_csv(results / g / "runs.csv") for g in grids}
+    for g, df in csvs.items():
+        assert len(df) and df["experiments"].map(lambda v: g in str(v).split(",")).all(), g
+    everything = pd.read_csv(built / "runs.csv")
+    assert set().union(*(set(df["run_id"]) for df in csvs.values())) == set(everything["run_id"])
+    err = _one_line_error(capsys, ["export", "--profile", PROFILE, "--tracking-uri", uri, "--experiment", "tabel1",
+                                   "-o", str(tmp_path / "x.csv")])
+    assert "tabel1" in err and "table1" in err and not (tmp_path / "x.csv").exists()
+
+    # built in place twice: no union written beside the grids' CSVs, the same tables as from the store
+    for _ in range(2):
+        assert main(["build", "--from", str(results), "--out", str(results), "--floor", str(floor), "--formats", "png"]) == 0
+        assert not (results / "runs.csv").exists()
+    for t in ("table1", "table2", "demos", "ratio", "jitter", "claims"):  # Figures 14-15 from lambda/'s trajectories
+        assert (results / f"{t}.csv").read_text() == (built / f"{t}.csv").read_text(), t
+    assert "[table2/runs.csv](table2/runs.csv)" in (results / "index.md").read_text()
+
+    readme = tmp_path / "README.md"
+    readme.write_text(f"<!-- results:{PROFILE}:start -->\n<!-- results:{PROFILE}:end -->\n")
+    assert main(["readme", "--results", str(results), "--readme", str(readme)]) == 0
+    text = readme.read_text()
+    assert f"`{results / 'lambda' / 'runs.csv'}`" in text and f"`caher-report build --from {results}`" in text
+    # each run's time counts once, in the first grid (paper's order) that holds it; a stacked seed's share is 1/K
+    seen, hours = set(), {}
+    for g in grids:
+        df = csvs[g][~csvs[g]["run_id"].isin(seen)]
+        seen |= set(df["run_id"])
+        last = df.sort_values("epoch").groupby("run_id").tail(1)
+        hours[g] = (last["wall_time_s"] / last["seeds_per_process"].fillna(1).clip(lower=1)).sum() / 3600
+    line = next(x for x in text.splitlines() if x.startswith("- training time:"))
+    total = sum(hours.values())
+    assert line.startswith(f"- training time: {total:.1f} h in all, {total / 2:.1f} h of wall time")
+    assert all(f"{g} {h:.1f} h ({n} runs)" in line for (g, h), n in
+               zip(hours.items(), (len(set(csvs[g]["run_id"])) for g in grids)) if g == "table1"), line
+    assert line.index("table1") < line.index("table2") < line.index("demos") < line.index("ratio") < line.index("lambda")
+
+
 def test_an_export_with_unfinished_runs_keeps_their_epochs_and_the_report_still_takes_finished_runs_only(
         built, store, tmp_path, capsys):
     uri, n, floor = store
