@@ -199,12 +199,13 @@ def _build(args) -> None:
             traj = pd.concat([traj_lib.read(p) for p in found], ignore_index=True)
             traj_source = str(found[0]) if len(found) == 1 else ""
         profile_arg = profile if profile != "csv" else "PROFILE"
-        home = next((p.parent for p in paths if p.parent.name == "lambda"), paths[0].parent)  # the λ grid's own CSV
-        info["traj_missing"] = (f"caher-report trajectories --profile {profile_arg} -o "
-                                f"{shown_path(home)}/{traj_lib.FILE}")
         # a results folder built in place (--out an ancestor of its grids' CSVs) keeps those CSVs as its source:
         # a union written beside them would hold every run twice
         inside = [p for p in paths if out.resolve() in p.resolve().parents]
+        # the trajectory table goes beside the λ grid's CSV (<out>/lambda/ in a results folder built in place)
+        home = next((p.parent for p in paths if p.parent.name == "lambda"), out / "lambda" if inside else paths[0].parent)
+        info["traj_missing"] = (f"caher-report trajectories --profile {profile_arg} -o "
+                                f"{shown_path(home)}/{traj_lib.FILE}")
         uri, write_runs = None, not (same and len(paths) == 1) and not inside
     else:
         if not args.profile:

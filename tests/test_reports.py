@@ -380,6 +380,9 @@ def test_build_from_several_csvs_is_their_union_and_refuses_two_runs_of_one_seed
     assert main(["build", "--from", str(tmp_path / "a" / "runs.csv"), str(tmp_path / "b"), "--out", str(out),
                  "--formats", "png"]) == 0
     assert pd.read_csv(out / "runs.csv")["run_id"].nunique() == 3
+    # the folder built in place: its CSVs stay the source, no union is written beside them
+    assert main(["build", "--from", str(tmp_path), "--out", str(tmp_path), "--formats", "png"]) == 0
+    assert not (tmp_path / "runs.csv").exists() and "3 finished runs" in capsys.readouterr().out
     a2 = a.assign(run_id="another-run")
     (tmp_path / "c").mkdir()
     a2.to_csv(tmp_path / "c" / "runs.csv", index=False)
