@@ -109,7 +109,8 @@ def section(results: Path) -> str:
         keep = ("- seeds", "- epochs", "- finished runs", "- runs' git commits", "- runs' CPU", "- chance floor",
                 "- total compute", "- date")
         lines = [line for line in prov.read_text().splitlines() if line.startswith(keep)]
-        spent = training_time(results)
+        spent = training_time(results)  # per grid, so it stands for the index's one total
+        lines = [x for x in lines if not (spent and x.startswith("- total compute"))]
         parts.append("\n".join(lines + ([spent] if spent else [])))
     for name, title in (("table1", "Table 1 (high-quality demos)"), ("table2", "Table 2 (low-quality demos)")):
         table = results / f"{name}.csv"
