@@ -243,7 +243,9 @@ def _export(args) -> None:
     df, info = gather(args.profile, _uri(args), unfinished=args.unfinished)
     if args.experiment:
         grids = sorted({g for v in df["experiments"] for g in str(v).split(",") if g})
-        df = df[df["experiments"].map(lambda v: args.experiment in str(v).split(","))]
+        from .tables import in_experiment
+
+        df = df[in_experiment(df, args.experiment)]
         if df.empty:
             raise ReportError(f"--experiment {args.experiment}: no runs of that grid in {experiment_name(args.profile)}; "
                               f"it has {', '.join(grids) or 'none'}")
