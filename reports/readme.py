@@ -128,10 +128,11 @@ def section(results: Path) -> str:
     if (results / "claims.csv").is_file():
         parts.append("The paper's claims (the report's section \"The paper's claims\" has each with the paper's sentence "
                      "and its rule; a yes or no needs 5 seeds a side):\n\n" + claims(results / "claims.csv"))
-    figs = sorted(results.glob("fig02_*.png")) + sorted(results.glob("fig03_*.png"))
-    figs = [f for f in figs if not f.stem.endswith("_steps")]
+    # the key figures: Table 1's two (Figures 2-3) and the one that Table 2's claim is read from (Figure 5)
+    figs = [f for n in ("fig02", "fig03", "fig05") for f in sorted(results.glob(f"{n}_*.png"))
+            if not f.stem.endswith("_steps")]
     if figs:
-        parts.append(" ".join(f"![{f.stem}]({f.as_posix()})" for f in figs[:2]))
+        parts.append(" ".join(f"![{f.stem}]({f.as_posix()})" for f in figs))
     return "\n\n".join(parts)
 
 

@@ -2,6 +2,7 @@
 Everything is written under tmp_path."""
 
 import gzip
+import re
 
 import numpy as np
 import pandas as pd
@@ -465,7 +466,9 @@ def test_readme_section_is_the_reports_table_and_claims_between_its_markers(buil
     ours = pd.read_csv(results / "table1.csv").set_index("method").loc["td3_caher"]
     row = next(line for line in text.splitlines() if line.startswith("| Ours"))
     assert f"{ours['push.best_ema']:.2f} ({ours['push.paper_best']:.2f})" in row
-    assert "| Do nothing (chance floor) |" in text and "fig02_" in text
+    assert "| Do nothing (chance floor) |" in text
+    figs = re.findall(r"!\[(\w+)\]", text)  # Figures 2-3 (Table 1) and 5 (Table 2's claim), not their _steps forms
+    assert figs == ["fig02_push_high", "fig03_pick_and_place_high", "fig05_pick_and_place_low"], figs
     cl = pd.read_csv(results / "claims.csv")
     assert all(f"{s}: **{a}**" in text for s, a in zip(cl["statement"], cl["answer"]))
 
