@@ -220,13 +220,17 @@ def build(df: pd.DataFrame, info: dict, out: Path, cfg: StatsConfig, trajectorie
     traj = trajectories
     if traj is not None and len(traj):
         traj = traj[traj["run_id"].isin(set(lam_rows["run_id"]))]
-    if traj is not None and len(traj) and Path(info.get("traj_source", "")).resolve() != (out / traj_lib.FILE).resolve():
-        traj_lib.write(traj, out / traj_lib.FILE)
-        traj = traj_lib.read(out / traj_lib.FILE)  # the numbers a rebuild from the written table gives
+    # a table read from inside the report's folder (a results folder built in place keeps it in lambda/) is
+    # listed where it is; any other source is copied beside the report
+    src = Path(info["traj_source"]) if info.get("traj_source") else None
+    home = src if src is not None and out.resolve() in src.resolve().parents else out / traj_lib.FILE
+    if traj is not None and len(traj) and home != src:
+        traj_lib.write(traj, home)
+        traj = traj_lib.read(home)  # the numbers a rebuild from the written table gives
     per_run = traj_lib.per_run(traj) if traj is not None and len(traj) else None
     if per_run is not None:
         entries.append(Entry("table", "Trajectory table: one row per (run, evaluation episode, step)",
-                             "the input of Figures 14-15 and of the object's smoothness", [out / traj_lib.FILE]))
+                             "the input of Figures 14-15 and of the object's smoothness", [home]))
     tj, gj = tables.grid_table(df, "lambda", ctx, per_run)
     if len(tj.numbers):
         entries.append(_table_entry(tj, out))

@@ -319,9 +319,11 @@ def test_one_csv_a_grid_builds_its_results_folder_in_place_and_the_readme_counts
     for _ in range(2):
         assert main(["build", "--from", str(results), "--out", str(results), "--floor", str(floor), "--formats", "png"]) == 0
         assert not (results / "runs.csv").exists()
+        assert not (results / "trajectories.csv.gz").exists()  # the trajectory table stays in lambda/, once
     for t in ("table1", "table2", "demos", "ratio", "jitter", "claims"):  # Figures 14-15 from lambda/'s trajectories
         assert (results / f"{t}.csv").read_text() == (built / f"{t}.csv").read_text(), t
     assert "[table2/runs.csv](table2/runs.csv)" in (results / "index.md").read_text()
+    assert "(lambda/trajectories.csv.gz)" in (results / "index.md").read_text()
 
     readme = tmp_path / "README.md"
     readme.write_text(f"<!-- results:{PROFILE}:start -->\n<!-- results:{PROFILE}:end -->\n")
