@@ -144,6 +144,13 @@ def smoke_note(df: pd.DataFrame, profile: str) -> str | None:
 
 # ---- the report --------------------------------------------------------------------------------------------
 
+def lies_in(path: Path, out: Path) -> bool:
+    """Whether ``path`` lies inside the report folder ``out``. Such an input (a results folder built in place keeps
+    its grids' CSVs and the λ grid's trajectory table in their grid folders) is listed where it is, never copied
+    or rewritten beside the report: a copy would hold its rows twice."""
+    return Path(out).resolve() in Path(path).resolve().parents
+
+
 def build(df: pd.DataFrame, info: dict, out: Path, cfg: StatsConfig, trajectories: pd.DataFrame | None = None,
           floor_path: Path | None = None, formats=("png", "pdf"), write_runs: bool = True,
           sources: list[Path] | None = None) -> Report:
@@ -220,10 +227,8 @@ def build(df: pd.DataFrame, info: dict, out: Path, cfg: StatsConfig, trajectorie
     traj = trajectories
     if traj is not None and len(traj):
         traj = traj[traj["run_id"].isin(set(lam_rows["run_id"]))]
-    # a table read from inside the report's folder (a results folder built in place keeps it in lambda/) is
-    # listed where it is; any other source is copied beside the report
     src = Path(info["traj_source"]) if info.get("traj_source") else None
-    home = src if src is not None and out.resolve() in src.resolve().parents else out / traj_lib.FILE
+    home = src if src is not None and lies_in(src, out) else out / traj_lib.FILE  # else copied beside the report
     if traj is not None and len(traj) and home != src:
         traj_lib.write(traj, home)
         traj = traj_lib.read(home)  # the numbers a rebuild from the written table gives

@@ -171,7 +171,7 @@ def read_union(paths: list[Path], finished: bool = False) -> tuple[pd.DataFrame,
 
 def _build(args) -> None:
     from . import trajectories as traj_lib
-    from .build import build, shown_path
+    from .build import build, lies_in, shown_path
     from .index import write
 
     cfg = StatsConfig(beta=args.beta, ema=args.ema, threshold=args.threshold, final_window=args.final_window)
@@ -199,9 +199,8 @@ def _build(args) -> None:
             traj = pd.concat([traj_lib.read(p) for p in found], ignore_index=True)
             traj_source = str(found[0]) if len(found) == 1 else ""
         profile_arg = profile if profile != "csv" else "PROFILE"
-        # a results folder built in place (--out an ancestor of its grids' CSVs) keeps those CSVs as its source:
-        # a union written beside them would hold every run twice
-        inside = [p for p in paths if out.resolve() in p.resolve().parents]
+        # a results folder built in place (--out an ancestor of its grids' CSVs) keeps those CSVs as its source
+        inside = [p for p in paths if lies_in(p, out)]
         # the trajectory table goes beside the λ grid's CSV (<out>/lambda/ in a results folder built in place)
         home = next((p.parent for p in paths if p.parent.name == "lambda"), out / "lambda" if inside else paths[0].parent)
         info["traj_missing"] = (f"caher-report trajectories --profile {profile_arg} -o "
