@@ -20,7 +20,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from .gather import DEFAULT_URI, REPORT_TAG, ReportError, experiment_name, gather, read_csv, write_csv
+from .gather import DEFAULT_URI, REPORT_TAG, ReportError, experiment_name, gather, merge_export, read_csv, write_csv
 from .stats import EMA_FORMS, StatsConfig
 
 
@@ -59,6 +59,9 @@ def parser() -> argparse.ArgumentParser:
     e.add_argument("--experiment", metavar="GRID",
                    help="only the runs of this grid's cells (table1, table2, demos, ratio, lambda): one CSV a grid, "
                         "as reports/results/<profile>/<grid>/runs.csv")
+    e.add_argument("--replace", action="store_true",
+                   help="write this store's runs only; by default the runs an existing CSV at -o holds and this store "
+                        "lacks (an earlier machine's part of the grid) are kept")
     t = sub.add_parser("trajectories", parents=[store], help="write the λ grid's trajectory table (Figures 14-15)")
     t.add_argument("-o", "--output", required=True, help="path, e.g. reports/results/quick/trajectories.csv.gz")
     f = sub.add_parser("floor", help="compute the chance floor (zero action on the runs' eval episodes)")
@@ -248,11 +251,16 @@ def _export(args) -> None:
         if df.empty:
             raise ReportError(f"--experiment {args.experiment}: no runs of that grid in {experiment_name(args.profile)}; "
                               f"it has {', '.join(grids) or 'none'}")
+    kept = 0
+    if Path(args.output).exists() and not args.replace:
+        df, kept = merge_export(read_csv(args.output), df)
     write_csv(df, args.output)
     skipped = ", ".join(f"{n} {s}" for s, n in sorted(info["skipped"].items())) or "none"
     by = df.groupby("status")["run_id"].nunique()
     runs = ", ".join(f"{n} {s.lower()}" for s, n in sorted(by.items()))
     print(f"{runs} runs, {len(df)} (run, epoch) rows -> {args.output} (skipped: {skipped})")
+    if kept:
+        print(f"  of them {kept} kept from the CSV already there, which this store does not hold (--replace drops them)")
 
 
 def _trajectories(args) -> None:

@@ -270,6 +270,31 @@ def test_report_run_is_logged_and_left_out(built, store, tmp_path):
     assert pd.read_csv(csv)["run_id"].nunique() == n  # the report run is not read back as a run
 
 
+def test_export_over_a_csv_keeps_the_runs_of_an_earlier_machine_that_the_store_lacks(store, tmp_path, capsys):
+    # a grid split over machines: the CSV committed from the first one, then this store's export written over it
+    uri, n, _ = store
+    csv = tmp_path / "ratio" / "runs.csv"
+    assert main(["export", "--profile", PROFILE, "--tracking-uri", uri, "--experiment", "ratio", "-o", str(csv)]) == 0
+    ours = pd.read_csv(csv)
+    run = ours["run_id"].iloc[0]
+    stale = ours[ours["run_id"] == run].assign(success=0.0)  # the same run, exported earlier with other numbers
+    again = ours[ours["run_id"] == run].assign(run_id="earlier-try", success=0.0)  # its cell and seed, trained before
+    gone = hand_frame({7: [0.2, 0.4]}).assign(profile=PROFILE, status="FINISHED", cell="td3_caher/push/high/n2000/r7:1/l1",
+                                             run_id="earlier-machine")
+    pd.concat([stale, again, gone]).to_csv(csv, index=False)
+    capsys.readouterr()
+    assert main(["export", "--profile", PROFILE, "--tracking-uri", uri, "--experiment", "ratio", "-o", str(csv)]) == 0
+    assert "of them 1 kept from the CSV already there" in capsys.readouterr().out
+    merged = pd.read_csv(csv)
+    assert set(merged["run_id"]) == set(ours["run_id"]) | {"earlier-machine"}
+    assert (merged[merged["run_id"] == run]["success"].values == ours[ours["run_id"] == run]["success"].values).all()
+    assert list(merged[merged["run_id"] == "earlier-machine"]["success"]) == [0.2, 0.4]
+    # --replace: this store's runs only
+    assert main(["export", "--profile", PROFILE, "--tracking-uri", uri, "--experiment", "ratio", "-o", str(csv),
+                 "--replace"]) == 0
+    assert set(pd.read_csv(csv)["run_id"]) == set(ours["run_id"])
+
+
 def test_from_csv_and_trajectories_gives_the_same_report(built, store, tmp_path):
     uri, _, floor = store
     d = tmp_path / "csv"
