@@ -20,7 +20,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from .gather import DEFAULT_URI, REPORT_TAG, ReportError, experiment_name, gather, merge_export, read_csv, write_csv
+from .gather import DEFAULT_URI, REPORT_TAG, ReportError, experiment_name, gather, is_finished, merge_export, read_csv, write_csv
 from .stats import EMA_FORMS, StatsConfig
 
 
@@ -156,7 +156,7 @@ def read_union(paths: list[Path], finished: bool = False) -> tuple[pd.DataFrame,
     runs = df.groupby("run_id").agg(**agg)
     skipped: dict[str, int] = {}
     if "status" in runs:
-        done = runs["status"].isin(["FINISHED", ""])
+        done = is_finished(runs["status"])
         if finished:
             skipped = {str(k): int(v) for k, v in runs[~done]["status"].value_counts().items()}
             drop = ~done

@@ -81,6 +81,11 @@ def write_csv(df: pd.DataFrame, path: str | Path) -> None:
     normalize(df).to_csv(path, index=False, float_format="%.10g")
 
 
+def is_finished(status: pd.Series) -> pd.Series:
+    """Which runs count as finished: status FINISHED, or none (a CSV exported before runs carried a status)."""
+    return status.isin(["FINISHED", ""])
+
+
 def merge_export(old: pd.DataFrame, new: pd.DataFrame) -> tuple[pd.DataFrame, int]:
     """An export written over an existing CSV: ``new`` (this store's runs) with the runs of ``old`` that it lacks,
     and how many of those were kept. A run of ``old`` is dropped where ``new`` has the same run id, or a run of
@@ -91,13 +96,13 @@ def merge_export(old: pd.DataFrame, new: pd.DataFrame) -> tuple[pd.DataFrame, in
     def keys(df):
         return set(map(tuple, df[key].drop_duplicates().itertuples(index=False)))
 
-    done, any_ = keys(new[new["status"] == "FINISHED"]), keys(new)
+    done, any_ = keys(new[is_finished(new["status"])]), keys(new)
     row_key = pd.Series(list(map(tuple, old[key].itertuples(index=False))), index=old.index)
-    again = row_key.isin(done) | (row_key.isin(any_) & (old["status"] != "FINISHED"))
+    again = row_key.isin(done) | (row_key.isin(any_) & ~is_finished(old["status"]))
     keep = old[~old["run_id"].isin(set(new["run_id"])) & ~again]
     if keep.empty:
         return new, 0
-    return normalize(pd.concat([keep, new], ignore_index=True)), keep["run_id"].nunique()
+    return pd.concat([keep, new], ignore_index=True), keep["run_id"].nunique()
 
 
 def read_csv(path: str | Path) -> pd.DataFrame:

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from .gather import ReportError
+from .gather import ReportError, is_finished
 
 TASKS = (("push", "Push"), ("pick_and_place", "PickAndPlace"))
 
@@ -83,7 +83,7 @@ def training_time(results: Path) -> str | None:
     for f in grid_csvs(results):
         df = read_csv(f)
         if "status" in df:
-            df = df[df["status"].isin(["FINISHED", ""])]
+            df = df[is_finished(df["status"])]
         df = df[~df["run_id"].isin(seen)]  # a run of two grids' cells counts in the first that holds it
         seen |= set(df["run_id"])
         per_run = df.assign(w=seed_wall_time_s(df)).groupby("run_id")["w"].max()
