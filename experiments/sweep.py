@@ -20,6 +20,7 @@ asks for; ``rerun_changed=true`` reruns it). Cells shared by several experiments
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import itertools
 import json
@@ -119,15 +120,24 @@ def search_path() -> list[str]:
 
 
 def preset_uses_demos(algo: str) -> bool:
-    return _uses_demos(algo, tuple(search_path()))
+    d = _choice(f"algo={algo}", tuple(search_path())).demos
+    return bool(d.path) or d.count > 0
 
 
 @functools.lru_cache(maxsize=None)
-def _uses_demos(algo: str, search: tuple[str, ...]) -> bool:
+def _choice(override: str, search: tuple[str, ...]):
+    """The defaults composed with one config-group choice (``algo=ddpgfd``, ``task=push``), once a process."""
     from experiments.train import compose
 
-    d = compose([*search, f"algo={algo}"]).demos
-    return bool(d.path) or d.count > 0
+    return compose([*search, override])
+
+
+def algo_task(overrides: list[str]) -> tuple[str, str]:
+    """The algo and task that a cell's key begins with (caher.identity.cell_key), from its overrides' group
+    choices alone: the algo a preset names and the task a task file names, each composed once."""
+    search = tuple(search_path())
+    choice = dict(o.split("=", 1) for o in overrides if o.startswith(("algo=", "task=")))
+    return _choice(f"algo={choice['algo']}", search).algo, _choice(f"task={choice['task']}", search).task.name
 
 
 def cell_overrides(exp: dict) -> list[list[str]]:
@@ -169,6 +179,18 @@ class Run:
     @property
     def key(self) -> str:
         return f"{self.cell}#s{self.seed}"
+
+    def config(self):
+        """The config caher-train composes for this run: its cell's under the profile, composed once a plan, with
+        its seed (no preset interpolates the seed: tests/test_sweep.py checks that the two agree)."""
+        return dataclasses.replace(_profiled_cell(tuple(self.overrides)), seed=self.seed)
+
+
+@functools.lru_cache(maxsize=None)
+def _profiled_cell(overrides: tuple[str, ...]):
+    from experiments.train import compose
+
+    return compose(list(overrides))
 
 
 @dataclass
@@ -241,14 +263,23 @@ def plan_runs(experiments: list[str], profile_name: str, runs_dir: str | Path, d
 
     from caher.identity import cell_key
 
+    _profiled_cell.cache_clear()  # presets and profiles are read anew by each plan
     profile = load_yaml("profile", profile_name)
     exps = {name: load_yaml("experiment", name) for name in experiments}
     every = {name: load_yaml("experiment", name) for name in names("experiment")}
     member: dict[str, set[str]] = {}  # cell -> every experiment (of all, not just these) holding it
     cells: dict[str, tuple[list[str], str]] = {}
+    # Another grid's cell can be one of these only with the same algo and task (the key's first two parts):
+    # the others are not composed, which is most of a plan's time for a grid of its own.
+    wanted = {algo_task(ov) for name in exps for ov in cell_overrides(exps[name])}
+    composed: dict[tuple[str, ...], object] = {}  # the same overrides in two grids (their shared cells), once
     for name, exp in every.items():
         for ov in cell_overrides(exp):
-            cfg = compose(ov)
+            if name not in exps and algo_task(ov) not in wanted:
+                continue
+            if tuple(ov) not in composed:
+                composed[tuple(ov)] = compose(ov)
+            cfg = composed[tuple(ov)]
             key = cell_key(cfg)
             member.setdefault(key, set()).add(name)
             if name in exps and key not in cells:
@@ -273,7 +304,7 @@ def plan_runs(experiments: list[str], profile_name: str, runs_dir: str | Path, d
 def classify(r: Run, data_dir: str | None = None) -> None:
     """Set ``r.state`` from its run dir: the trainer's ``status.json`` and saved ``config.yaml``."""
     from caher.tracking import flatten
-    from experiments.train import compose, load_saved
+    from experiments.train import load_saved
 
     status_file, saved = r.run_dir / STATUS_FILE, r.run_dir / CONFIG_FILE
     if not status_file.is_file() or not saved.is_file():
@@ -281,7 +312,7 @@ def classify(r: Run, data_dir: str | None = None) -> None:
         return
     st = json.loads(status_file.read_text())
     r.done_epochs = int(st.get("epoch", 0))
-    want = comparable(compose([*r.overrides, f"seed={r.seed}"]))
+    want = comparable(r.config())
     have = comparable(OmegaConf.to_object(load_saved(saved)))
     if want != have:
         w, h = flatten(want), flatten(have)
@@ -304,7 +335,6 @@ def mark_committed(runs: list[Run], paths: str, profile_name: str) -> None:
     again. So a grid whose parts ran on machines that are gone, each part's CSV committed, finishes on this
     one; ``caher-report build --from`` those CSVs and this store's export gives the whole report."""
     import pandas as pd
-    from experiments.train import compose
 
     from caher.identity import config_digest
 
@@ -333,7 +363,7 @@ def mark_committed(runs: list[Run], paths: str, profile_name: str) -> None:
         name = f"{r.cell}/s{r.seed}"
         if r.state != "start" or name not in names:
             continue  # what this machine's run dir holds comes first
-        digest = config_digest(compose([*r.overrides, f"seed={r.seed}"]))
+        digest = config_digest(r.config())
         if done.get((name, digest), 0) >= r.epochs:
             r.state = "committed"
 
@@ -498,8 +528,6 @@ class DemoSet:
 def demo_sets(runs: list[Run], profile: dict, data_dir: str | Path) -> tuple[list[DemoSet], dict[str, str]]:
     """The demo sets these runs need, each once, and a demos.path per run key where the profile caps demo
     counts (the grid's count stays in the cell key)."""
-    from experiments.train import compose
-
     from caher.demos import standard_path
 
     cap = profile.get("demo_cap")
@@ -509,7 +537,7 @@ def demo_sets(runs: list[Run], profile: dict, data_dir: str | Path) -> tuple[lis
     for r in runs:
         key = tuple(r.overrides)
         if key not in by_cell:
-            cfg = compose([*r.overrides, f"seed={r.seed}"])
+            cfg = r.config()
             d, task = cfg.demos, cfg.task.name
             quality = getattr(d.quality, "value", d.quality)
             if d.path or d.count <= 0:

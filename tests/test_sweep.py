@@ -84,7 +84,8 @@ def test_two_cells_two_seeds_run_two_at_once_with_tags_and_a_rerun_starts_nothin
     assert "changed 4" in changed.stdout and "train.eval_episodes" in changed.stdout
 
 
-def test_runs_finished_in_a_committed_csv_are_not_trained_again_on_another_machine(tmp_path, sweep_cli, run_python):
+def test_runs_finished_in_a_committed_csv_are_not_trained_again_on_another_machine(tmp_path, sweep_cli, run_python,
+                                                                                  capsys):
     """committed=: a grid's runs exported on one machine (caher-report export) count as done on another, by
     config digest; a changed config, a missing seed or too few epochs are trained."""
     import pandas as pd
@@ -98,10 +99,12 @@ def test_runs_finished_in_a_committed_csv_are_not_trained_again_on_another_machi
     df = pd.read_csv(csv, dtype=str)
     assert df["config_digest"].str.fullmatch(r"[0-9a-f]{16}").all() and df.groupby("seed")["config_digest"].nunique().eq(1).all()
 
-    def elsewhere(*args):  # a machine with an empty runs dir and store
-        return run_python("-m", "experiments.sweep", "tiny", "profile=tiny", f"defs_dir={d}", "dry_run=true", "probe=false",
-                          f"runs_dir={tmp_path}/other", f"tracking_uri=sqlite:///{tmp_path}/other.db",
-                          f"data_dir={tmp_path}/data", *args, check=True).stdout
+    def elsewhere(*args):  # a machine with an empty runs dir and store (its plans in this process)
+        capsys.readouterr()
+        sweep.run_sweep(["tiny", "profile=tiny", f"defs_dir={d}", "dry_run=true", "probe=false",
+                         f"runs_dir={tmp_path}/other", f"tracking_uri=sqlite:///{tmp_path}/other.db",
+                         f"data_dir={tmp_path}/data", *args])
+        return capsys.readouterr().out
 
     assert "to start 2" in elsewhere()
     out = elsewhere(f"committed={tmp_path / 'results'}")
@@ -199,6 +202,30 @@ def test_cells_shared_by_table1_and_table2_are_planned_once(tmp_path, capsys):
     assert by_cell["gail/push/low/n2000/r1:1/l0"].experiments == ["table2"]
     # td3_caher 2000 high 1:1 lambda=1 is in four experiments, one set of runs
     assert by_cell["td3_caher/pick_and_place/high/n2000/r1:1/l1"].experiments == ["demos", "lambda", "ratio", "table1"]
+
+
+def test_a_plan_composes_each_run_as_caher_train_would_and_skips_cells_no_grid_of_it_can_share(tmp_path, monkeypatch):
+    """A run's config is its cell's under the profile, composed once, with its seed: the same as composing its
+    overrides with ``seed=``. The cells of other grids are composed only where they may be one of the plan's
+    (same algo and task): a grid of one's own composes none of the built-in grids' cells."""
+    from experiments import train
+
+    runs = sweep.plan_runs(["table1"], "quick", tmp_path / "runs")
+    for r in runs:
+        if r.seed == 2 and r.algo in ("td3_caher", "ddpgfd", "gail"):
+            assert r.config() == train.compose([*r.overrides, f"seed={r.seed}"]), r.key
+    assert {r.config().seed for r in runs} == {0, 1, 2}
+    d = defs(tmp_path, seeds=(0,))
+    monkeypatch.setattr(sweep, "HERE", d)
+    composed = []
+    real = train.compose
+    monkeypatch.setattr(train, "compose", lambda ov=(): composed.append(list(ov)) or real(ov))
+    sweep._choice.cache_clear()
+    runs = sweep.plan_runs(["tiny"], "tiny", tmp_path / "runs")
+    assert sorted(r.cell for r in runs) == ["td3_her/push/none/n0/r-/l0", "td3_her/reach/none/n0/r-/l0"]
+    cells = [ov for ov in composed if any(o.startswith("algo=") for o in ov) and any(o.startswith("task=") for o in ov)
+             and not any(o.startswith("train.") for o in ov)]  # a cell's overrides alone, not a run's
+    assert len(cells) == 2 and all("algo=td3_her" in ov for ov in cells), cells
 
 
 @pytest.mark.parametrize("args, needle", [
