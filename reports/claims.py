@@ -20,7 +20,7 @@ import pandas as pd
 
 from .paper import LABEL, OURS, TASK_LABEL, TASKS
 from .stats import (AT_CHANCE, NO, UNSURE, YES, Curves, common, difference, difference_method, final, judge,
-                    no_runs, not_reached, per_seed)
+                    no_runs, not_reached, per_seed, read_log_ratio)
 from .tables import Context, _signed, _steps
 
 # "Alike" in speed: the ratio of env steps to the threshold within 1/1.25 .. 1.25. Table 1's "almost the same
@@ -103,14 +103,16 @@ def compare(ctx: Context, a: Side, b: Side, q: str, kind: str, threshold: float,
                      for s, x in ((a, xa), (b, xb)) if not np.isfinite(x).all()]
             if short:
                 return Part(statement, not_reached(cfg.threshold), "; ".join(short) + f"; {budget}")
-            xa, xb = np.log(xa), np.log(xb)
-    d, lo, hi = difference(xa, xb, cfg)
+    if q == "speed":
+        d, lo, hi = read_log_ratio(xa, qa["steps_before"], xb, qb["steps_before"], cfg)
+    else:
+        d, lo, hi = difference(xa, xb, cfg)
     answer = judge(lo, hi, threshold, kind, len(xa), len(xb), cfg)
     method = difference_method(len(xa), len(xb), cfg)
     if q == "speed":
-        est = f"env-steps ratio {math.exp(d):.2f} [{math.exp(lo):.2f}, {math.exp(hi):.2f}]" if np.isfinite(lo) else \
+        est = f"env-steps ratio {math.exp(d):.2f} [{math.exp(lo):.2f}, {math.exp(hi):.2f}]" if not np.isnan(lo) else \
             f"env-steps ratio {math.exp(d):.2f} (no interval)"
-        how = f"{method} on log env steps"
+        how = f"{method} on log env steps, each seed's crossing anywhere between two evaluations"
     else:
         digits = 4 if q == "values" and np.isfinite(d) and 0 < abs(d) < 0.05 else 2
         f = f"{{:+.{digits}f}}"

@@ -155,7 +155,8 @@ def at_index(x: np.ndarray, idx: np.ndarray) -> np.ndarray:
 
 def per_seed(c: Curves, cfg: StatsConfig) -> pd.DataFrame:
     """One row per seed: best raw, final, AUC, and env steps, epochs and minutes (per seed) to ``threshold``
-    (NaN where the seed never reaches it)."""
+    (NaN where the seed never reaches it). Success is read once an epoch, so a seed crossed ``threshold``
+    somewhere after ``steps_before`` (the env steps of the evaluation before, 0 at the first) and by ``steps_to``."""
     hit = first_reach(c.raw, cfg.threshold)
     return pd.DataFrame({
         "seed": c.seeds,
@@ -163,6 +164,7 @@ def per_seed(c: Curves, cfg: StatsConfig) -> pd.DataFrame:
         "final": final(c.raw, cfg.final_window),
         "auc": auc(c.raw),
         "steps_to": at_index(c.env_steps, hit),
+        "steps_before": np.where(hit == 0, 0.0, at_index(c.env_steps, hit - 1)),
         "epochs_to": np.where(hit >= 0, hit + 1, np.nan),
         "minutes_to": at_index(c.wall_time_s, hit) / 60.0,
         "per_process": c.per_process,
@@ -244,6 +246,21 @@ def difference(x, y, cfg: StatsConfig):
     return _out(point), _out(np.where(flat, point, lo)), _out(np.where(flat, point, hi))
 
 
+def read_log_ratio(a_to, a_before, b_to, b_before, cfg: StatsConfig) -> tuple[float, float, float]:
+    """(point, lo, hi) of log(a) − log(b) for env steps to a threshold that each seed crossed somewhere in
+    (before, to], as an evaluation every so many steps reads it: the point from the readings (``to``), the
+    interval widened by that resolution, from the lower bound of :func:`difference` with a's seeds at the
+    start of their spans and b's at the end to its upper bound with a's at the end and b's at the start. So
+    two groups whose seeds all read the same two values, 15 k against 20 k, get an interval as wide as the
+    readings allow, not a point. Unbounded (-inf / +inf) on a side whose seed may have crossed before the
+    first evaluation (``before`` 0)."""
+    a_to, a_before, b_to, b_before = (np.asarray(v, float) for v in (a_to, a_before, b_to, b_before))
+    point = difference(np.log(a_to), np.log(b_to), cfg)[0]
+    lo = -np.inf if (a_before <= 0).any() else difference(np.log(a_before), np.log(b_to), cfg)[1]
+    hi = np.inf if (b_before <= 0).any() else difference(np.log(a_to), np.log(b_before), cfg)[2]
+    return float(point), float(lo), float(hi)
+
+
 def _out(a):
     return float(a) if np.ndim(a) == 0 else a
 
@@ -293,6 +310,6 @@ def read_interval(lo: float, hi: float, threshold: float, kind: str) -> str:
 def judge(lo: float, hi: float, threshold: float, kind: str, n_a: int, n_b: int, cfg: StatsConfig) -> str:
     """yes / no / cannot tell from the interval, once both sides have ``verdict_seeds`` seeds; else too few."""
     n = min(n_a, n_b)
-    if n < cfg.verdict_seeds or not (np.isfinite(lo) and np.isfinite(hi)):
+    if n < cfg.verdict_seeds or np.isnan(lo) or np.isnan(hi):  # an infinite end is an open interval, still read
         return too_few(n)
     return read_interval(lo, hi, threshold, kind)

@@ -84,6 +84,35 @@ def test_per_seed_quantities_of_a_known_curve():
     assert q["auc"].tolist() == pytest.approx([0.4, 0.5, 0.15])
     assert q.loc[0, "steps_to"] == 15000 and q.loc[1, "steps_to"] == 10000 and np.isnan(q.loc[2, "steps_to"])
     assert q.loc[0, "epochs_to"] == 3 and q.loc[1, "minutes_to"] == 2.0
+    assert q.loc[0, "steps_before"] == 10000 and q.loc[1, "steps_before"] == 5000 and np.isnan(q.loc[2, "steps_before"])
+    raw[1][0] = 0.9  # seed 1 now reaches it at the first evaluation: anywhere in (0, 5 k]
+    rows = [{**r, "success": raw[r["seed"]][r["epoch"] - 1]} for r in rows]
+    q = stats.per_seed(stats.curves(pd.DataFrame(rows), CFG), CFG).set_index("seed")
+    assert q.loc[1, "steps_to"] == 5000 and q.loc[1, "steps_before"] == 0
+
+
+def test_a_speed_read_once_an_evaluation_is_as_uncertain_as_its_readings():
+    """Seeds that all read 20 k against seeds that all read 15 k crossed somewhere in (15 k, 20 k] and (10 k, 15 k]:
+    their ratio lies anywhere from 1.0 to 2.0, not at 1.33 exactly, and it is not read as a difference."""
+    a_to, a_before, b_to, b_before = [20e3] * 5, [15e3] * 5, [15e3] * 5, [10e3] * 5
+    d, lo, hi = stats.read_log_ratio(a_to, a_before, b_to, b_before, CFG)
+    assert np.exp([d, lo, hi]) == pytest.approx([4 / 3, 1.0, 2.0])
+    assert stats.read_interval(lo, hi, np.log(1.25), "within") == stats.UNSURE
+    assert stats.read_interval(lo, hi, 0.0, "greater") == stats.UNSURE
+    same = stats.read_log_ratio(a_to, a_before, a_to, a_before, CFG)  # both read 20 k: 0.75 to 1.33
+    assert np.exp(same) == pytest.approx([1.0, 0.75, 4 / 3])
+    # a ratio larger than the readings' resolution is still read: 40 k against 10 k is at least 35 / 10
+    far = stats.read_log_ratio([40e3] * 5, [35e3] * 5, [10e3] * 5, [5e3] * 5, CFG)
+    assert np.exp(far[1]) == pytest.approx(3.5) and stats.read_interval(far[1], far[2], 0.0, "greater") == stats.YES
+    # spread seeds: the interval holds the plain one of the readings, widened on both sides
+    rng = np.random.default_rng(0)
+    xa, xb = rng.integers(3, 9, 5) * 5e3, rng.integers(2, 6, 5) * 5e3
+    plain = stats.difference(np.log(xa), np.log(xb), CFG)
+    d, lo, hi = stats.read_log_ratio(xa, xa - 5e3, xb, xb - 5e3, CFG)
+    assert d == pytest.approx(plain[0]) and lo < plain[1] and hi > plain[2]
+    # a seed that may have crossed before the first evaluation leaves that end open, still a verdict
+    d, lo, hi = stats.read_log_ratio(a_to, [0.0, *a_before[1:]], b_to, b_before, CFG)
+    assert lo == -np.inf and np.isfinite(hi) and stats.judge(lo, hi, 0.0, "greater", 5, 5, CFG) == stats.UNSURE
 
 
 def test_ema_forms():
