@@ -12,7 +12,7 @@ from reports import claims, synthetic, tables, trajectories
 from reports.cli import main
 from reports.gather import normalize
 from reports.paper import FIGURES
-from reports.stats import AT_CHANCE, NO, YES, StatsConfig, curves, ema_bias_corrected
+from reports.stats import AT_CHANCE, NO, UNSURE, YES, StatsConfig, curves, ema_bias_corrected
 
 CFG = StatsConfig()
 PROFILE = "synthetic"
@@ -139,7 +139,9 @@ def _t1(reach: dict[str, int], seeds=range(5), at_floor=("gail", "ddpg", "ddpg_h
 @pytest.mark.fast
 def test_table1_claims_flip_with_the_runs_and_say_why_they_cannot_tell():
     same = "Push: ours ≈ DDPGfD in speed"
-    assert _t1({"ddpgfd": 3, "td3_caher": 3})[same] == YES
+    assert _t1({"ddpgfd": 6, "td3_caher": 6})[same] == YES  # both cross in (25 k, 30 k]: a ratio in [0.83, 1.2]
+    # both read 15 k, so each crossed somewhere in (10 k, 15 k]: a ratio anywhere in [0.67, 1.5], not "alike"
+    assert _t1({"ddpgfd": 3, "td3_caher": 3})[same] == UNSURE
     assert _t1({"ddpgfd": 6, "td3_caher": 3})[same] == NO
     # GAIL and DDPG at the floor: their comparisons say so, not "no"
     out = _t1({"ddpgfd": 3, "td3_caher": 3})
@@ -153,9 +155,9 @@ def test_table1_claims_flip_with_the_runs_and_say_why_they_cannot_tell():
     assert out["Pick-and-place, low-quality demos: DDPGfD below ours"] == "no runs: `make reproduce-table2 PROFILE=quick`"
 
 
-def _synthetic_claims(kind, **kw):
+def _synthetic_claims(kind, epochs=8, **kw):
     kw = {"eval_episodes": 1000, **kw}  # little binomial noise
-    recs = synthetic.records(seeds=(0, 1, 2, 3, 4), epochs=8, only={"table1", "table2", "ratio"}, **kw)
+    recs = synthetic.records(seeds=(0, 1, 2, 3, 4), epochs=epochs, only={"table1", "table2", "ratio"}, **kw)
     c = tables.Context(CFG, PROFILE, synthetic.floor_frame(recs, 0.02))
     df = synthetic.frame(recs)
     if kind == "ratio":
@@ -174,8 +176,12 @@ def test_synthetic_claims_flip_with_the_ordering():
     assert _synthetic_claims("t", top={"ddpgfd/pick_and_place/low/n2000/r1:1/l1": 1.0,
                                        "td3_caher/pick_and_place/low/n2000/r1:1/l1": 0.6})[below] == NO
     alike, slower = "Push (Figure 10): ratios 3:1 … 1:7 alike in speed", "Push (Figure 10): 7:1 slower than 1:1"
-    quiet = _synthetic_claims("ratio", half={"td3_caher": 2.5})  # 7:1 rises 1.5x slower (reports.synthetic)
+    # 7:1 rises 1.5x slower (reports.synthetic). Read once an epoch, "alike" needs a late rise (half-way at epoch
+    # 20 of 36: the seeds' readings 5 k apart are within 0.80-1.25 of each other whatever their crossings)
+    quiet = _synthetic_claims("ratio", epochs=36, half={"td3_caher": 20})
     assert quiet[alike] == YES and quiet[slower] == YES
+    early = _synthetic_claims("ratio", half={"td3_caher": 2.5})  # the same rise by epoch 3: readings too coarse
+    assert early[alike] == UNSURE and early[slower] == UNSURE
     assert _synthetic_claims("ratio", half={"td3_caher": 2.5}, top={"td3_caher/push/high/n2000/r1:7/l1": 0.55})[alike] == NO
 
 
