@@ -119,17 +119,18 @@ def search_path() -> list[str]:
     return [f"hydra.searchpath=[file://{HERE}]"] if (HERE / "algo").is_dir() else []
 
 
-def preset_uses_demos(algo: str) -> bool:
-    d = _choice(f"algo={algo}", tuple(search_path())).demos
-    return bool(d.path) or d.count > 0
-
-
 @functools.lru_cache(maxsize=None)
-def _choice(override: str, search: tuple[str, ...]):
-    """The defaults composed with one config-group choice (``algo=ddpgfd``, ``task=push``), once a process."""
+def composed(overrides: tuple[str, ...]):
+    """The typed config of these overrides, composed once a plan (plan_runs clears it: presets and profiles are
+    read anew by each plan)."""
     from experiments.train import compose
 
-    return compose([*search, override])
+    return compose(list(overrides))
+
+
+def preset_uses_demos(algo: str) -> bool:
+    d = composed((*search_path(), f"algo={algo}")).demos
+    return bool(d.path) or d.count > 0
 
 
 def algo_task(overrides: list[str]) -> tuple[str, str]:
@@ -137,7 +138,7 @@ def algo_task(overrides: list[str]) -> tuple[str, str]:
     choices alone: the algo a preset names and the task a task file names, each composed once."""
     search = tuple(search_path())
     choice = dict(o.split("=", 1) for o in overrides if o.startswith(("algo=", "task=")))
-    return _choice(f"algo={choice['algo']}", search).algo, _choice(f"task={choice['task']}", search).task.name
+    return composed((*search, f"algo={choice['algo']}")).algo, composed((*search, f"task={choice['task']}")).task.name
 
 
 def cell_overrides(exp: dict) -> list[list[str]]:
@@ -183,14 +184,7 @@ class Run:
     def config(self):
         """The config caher-train composes for this run: its cell's under the profile, composed once a plan, with
         its seed (no preset interpolates the seed: tests/test_sweep.py checks that the two agree)."""
-        return dataclasses.replace(_profiled_cell(tuple(self.overrides)), seed=self.seed)
-
-
-@functools.lru_cache(maxsize=None)
-def _profiled_cell(overrides: tuple[str, ...]):
-    from experiments.train import compose
-
-    return compose(list(overrides))
+        return dataclasses.replace(composed(tuple(self.overrides)), seed=self.seed)
 
 
 @dataclass
@@ -259,11 +253,9 @@ def group_jobs(todo: list[Run], seeds_per_job: int) -> list[Job]:
 
 def plan_runs(experiments: list[str], profile_name: str, runs_dir: str | Path, data_dir: str | None = None) -> list[Run]:
     """The runs of these experiments under a profile, shared cells once, each with its state."""
-    from experiments.train import compose
-
     from caher.identity import cell_key
 
-    _profiled_cell.cache_clear()  # presets and profiles are read anew by each plan
+    composed.cache_clear()  # presets and profiles are read anew by each plan
     profile = load_yaml("profile", profile_name)
     exps = {name: load_yaml("experiment", name) for name in experiments}
     every = {name: load_yaml("experiment", name) for name in names("experiment")}
@@ -272,14 +264,11 @@ def plan_runs(experiments: list[str], profile_name: str, runs_dir: str | Path, d
     # Another grid's cell can be one of these only with the same algo and task (the key's first two parts):
     # the others are not composed, which is most of a plan's time for a grid of its own.
     wanted = {algo_task(ov) for name in exps for ov in cell_overrides(exps[name])}
-    composed: dict[tuple[str, ...], object] = {}  # the same overrides in two grids (their shared cells), once
     for name, exp in every.items():
         for ov in cell_overrides(exp):
             if name not in exps and algo_task(ov) not in wanted:
                 continue
-            if tuple(ov) not in composed:
-                composed[tuple(ov)] = compose(ov)
-            cfg = composed[tuple(ov)]
+            cfg = composed(tuple(ov))  # the same overrides in two grids (their shared cells): once
             key = cell_key(cfg)
             member.setdefault(key, set()).add(name)
             if name in exps and key not in cells:

@@ -220,7 +220,7 @@ def test_a_plan_composes_each_run_as_caher_train_would_and_skips_cells_no_grid_o
     composed = []
     real = train.compose
     monkeypatch.setattr(train, "compose", lambda ov=(): composed.append(list(ov)) or real(ov))
-    sweep._choice.cache_clear()
+    sweep.composed.cache_clear()
     runs = sweep.plan_runs(["tiny"], "tiny", tmp_path / "runs")
     assert sorted(r.cell for r in runs) == ["td3_her/push/none/n0/r-/l0", "td3_her/reach/none/n0/r-/l0"]
     cells = [ov for ov in composed if any(o.startswith("algo=") for o in ov) and any(o.startswith("task=") for o in ov)
