@@ -151,6 +151,11 @@ class TrainConfig:
     # high-quality demo sets) but more per wall second here (see README, Benchmarks).
     updates_per_cycle: int = 100
     eval_episodes: int = 10
+    # Evaluations an epoch: 1 = at the epoch's end (its success rate, the paper's curves); E > 1 adds E - 1
+    # readings between its cycles, every 1/E of the epoch's env steps, each of eval_episodes episodes of their
+    # own seeds (logged with the epoch as eval/mid<i>/success_rate and eval/mid<i>/env_steps). They read the
+    # env steps to a success threshold E times as finely; training and every epoch metric stay the same.
+    evals_per_epoch: int = 1
     ema_beta: float = 0.9  # eq. 20 of the paper
     checkpoint_every: int = 1  # epochs
     progress: bool = True

@@ -8,6 +8,7 @@
 * :data:`RESUMABLE` — keys a resumed run may change (``caher-train resume=``, :func:`caher.validate.check_resume`);
   every one of them is also in :data:`VOLATILE`, so that a run resumed with one of them is still the same run;
 * :data:`LEGACY_DEFAULTS` — keys added after runs were saved without them, set to how those runs behaved;
+* :data:`UNDIGESTED_AT` — keys added after runs were digested without them, left out of the digest at that value;
 * the run dir's file names (``*_FILE``) and :data:`DEFAULT_TRACKING_URI`, the MLflow store of every command
   that is given none (``caher-train``, ``caher-sweep``, ``caher-tune``, ``caher-report``; the Makefile's
   ``make mlflow-ui`` repeats it, since make cannot import it).
@@ -52,6 +53,9 @@ VOLATILE = ("run_dir", "resume", "device", "mlflow", "sweep", "train.progress", 
 # Keys added after runs were saved without them, with the value that matches how those runs
 # behaved (the new default differs), so that resuming an older run does not change its method.
 LEGACY_DEFAULTS = {"caher.fit_demos": True}
+# Keys added after runs were digested without them, left out of :func:`comparable` at the value every run had
+# before (so those runs' digests, committed in CSVs, stay theirs); another value makes another run.
+UNDIGESTED_AT = {"train.evals_per_epoch": 1}
 
 
 def fmt_number(x: float) -> str:
@@ -82,6 +86,10 @@ def comparable(cfg) -> dict:
             d.get(node, {}).pop(rest[0], None)
         else:
             d.pop(node, None)
+    for key, value in UNDIGESTED_AT.items():
+        node, leaf = key.split(".")
+        if d.get(node, {}).get(leaf, value) == value:
+            d.get(node, {}).pop(leaf, None)
     return d
 
 

@@ -56,7 +56,11 @@ def train_seed(seed: int, episode: int) -> int:
     return seed * 1_000_003 + episode
 
 
-def eval_seed(seed: int, epoch: int, i: int, n: int) -> int:
+def eval_seed(seed: int, epoch: int, i: int, n: int, part: int = 0) -> int:
+    """The env seed of evaluation episode ``i`` of ``n``: at the epoch's end (``part`` 0), or of its reading
+    ``part`` 1 .. E-1 between cycles (``train.evals_per_epoch`` E > 1), whose episodes are others."""
+    if part:
+        return 3_000_000_000 + seed * 100_003 + (epoch * 101 + part) * n + i
     return 2_000_000_000 + seed * 100_003 + epoch * n + i
 
 
@@ -65,6 +69,13 @@ def cycle_sizes(t: TrainConfig) -> list[int]:
     most ``episodes_per_epoch``) and the rest in the last; each cycle is followed by ``updates_per_cycle`` updates."""
     n = max(1, min(t.n_envs, t.episodes_per_epoch))
     return [min(n, t.episodes_per_epoch - done) for done in range(0, t.episodes_per_epoch, n)]
+
+
+def mid_cycles(t: TrainConfig) -> dict[int, int]:
+    """{cycles done: reading} for the epoch's readings between cycles (``train.evals_per_epoch`` E): reading
+    i = 1 .. E-1 after the first i/E of its C cycles (rounded down); the epoch's end is the last reading."""
+    c, e = len(cycle_sizes(t)), t.evals_per_epoch
+    return {i * c // e: i for i in range(1, e)}
 
 
 class ThreadTuner:
@@ -467,24 +478,27 @@ class Trainer:
             return envs.rollout(pol, seeds, explore, record)
         return run_episodes(envs, pol, seeds, explore, record)
 
-    def evaluate(self, epoch: int) -> list[dict]:
+    def evaluate(self, epoch: int, part: int = 0) -> list[dict]:
         """Each seed's ``eval_episodes`` deterministic episodes (``eval_seed``), all seeds' in chunks of the
-        evaluation envs."""
+        evaluation envs: at the epoch's end, or its reading ``part`` between cycles. The policies act without
+        noise and nothing is stored, so training goes on as without it."""
         n, b = self.cfg.train.eval_episodes, self.eval_envs
-        rows = [(j, eval_seed(seat.cfg.seed, epoch, i, n)) for j, seat in enumerate(self.seats) for i in range(n)]
+        rows = [(j, eval_seed(seat.cfg.seed, epoch, i, n, part)) for j, seat in enumerate(self.seats) for i in range(n)]
         parts = [self.rollout(b, rows[a:a + b.n], None, record=True) for a in range(0, len(rows), b.n)]
         ev = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
         return [{k: v[j * n:(j + 1) * n] for k, v in ev.items()} for j in range(self.k)]
 
     # -- one epoch, step by step ----------------------------------------------------------------
-    def collect_and_update(self, watch: "Stopwatch", bar) -> tuple[list, list]:
+    def collect_and_update(self, epoch: int, watch: "Stopwatch", bar) -> tuple[list, list, list]:
         """The epoch's cycles: collect each cycle's exploring episodes for every seed in one rollout (each
         seed's env and exploration seeds), store them, then ``updates_per_cycle`` gradient updates of every
-        seed (Algorithm 1, lines 10-23). Stops early, between two cycles, when a stop signal arrived (the
-        epoch is then redone on resume). Returns, per seed, the cycles' success flags and update metrics."""
+        seed (Algorithm 1, lines 10-23); after the cycles of ``mid_cycles``, a reading of success. Stops early,
+        between two cycles, when a stop signal arrived (the epoch is then redone on resume). Returns, per seed,
+        the cycles' success flags, update metrics and readings' metrics."""
         t = self.cfg.train
-        train_success, upd = [[] for _ in self.seats], [[] for _ in self.seats]
-        for k in self.cycles:
+        train_success, upd, mid = [[] for _ in self.seats], [[] for _ in self.seats], [{} for _ in self.seats]
+        readings = mid_cycles(t)
+        for done, k in enumerate(self.cycles, start=1):
             if self.stop.requested:
                 break
             with watch("collect"):
@@ -509,7 +523,14 @@ class Trainer:
             if threads and t.updates_per_cycle > 0:
                 self.tuner.record(threads, lap.seconds / t.updates_per_cycle)
             bar.update(k)
-        return train_success, upd
+            if done in readings and not self.stop.requested:
+                part = readings[done]
+                with watch("eval"):
+                    evs = self.evaluate(epoch, part)
+                for j, seat in enumerate(self.seats):
+                    mid[j][f"eval/mid{part}/success_rate"] = rate(evs[j]["success"])
+                    mid[j][f"eval/mid{part}/env_steps"] = seat.progress.env_steps
+        return train_success, upd, mid
 
     def guard_params(self) -> None:
         """Once per epoch: every network parameter finite (one reduction per tensor)."""
@@ -532,7 +553,7 @@ class Trainer:
             with outcome(self.seats, self.stop, self.job_dir), self.stop:
                 while p.epoch < t.epochs and not self.stop.requested:
                     epoch, watch = p.epoch + 1, Stopwatch()
-                    train_success, upd = self.collect_and_update(watch, bar)
+                    train_success, upd, mid = self.collect_and_update(epoch, watch, bar)
                     if self.stop.requested:
                         break  # mid-epoch: the last checkpoints are the resume point
                     with watch("refit"):
@@ -546,7 +567,7 @@ class Trainer:
                     for j, seat in enumerate(self.seats):
                         seat.progress.epoch = epoch
                         seat.progress.wall_time_s += elapsed
-                        last.append(seat.epoch_metrics(evs[j], train_success[j], upd[j], extra[j], watch))
+                        last.append(seat.epoch_metrics(evs[j], train_success[j], upd[j], {**extra[j], **mid[j]}, watch))
                     for j, seat in enumerate(self.seats):
                         seat.save_epoch(epoch, evs[j], last[j], watch)
                         seat.history.append(last[j])

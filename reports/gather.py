@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import logging
 import os
+import re
 import tempfile
 from pathlib import Path
 
@@ -46,6 +47,21 @@ METRICS = {"eval/success_rate": "success", "eval/success_rate_ema": "success_ema
            "updates": "updates", "wall_time_s": "wall_time_s"}
 EPOCH_COLUMNS = {"epoch": "int64", **{c: "float64" for c in METRICS.values()}}
 COLUMNS = {**RUN_COLUMNS, **EPOCH_COLUMNS}
+# An epoch's readings between its cycles (train.evals_per_epoch > 1): eval/mid<i>/success_rate and
+# eval/mid<i>/env_steps -> success_mid<i>, env_steps_mid<i>; only where runs logged them.
+MID_METRIC = re.compile(r"eval/mid(\d+)/(success_rate|env_steps)")
+MID_COLUMN = re.compile(r"(success|env_steps)_mid(\d+)")
+
+
+def mid_column(metric: str) -> str | None:
+    m = MID_METRIC.fullmatch(metric)
+    return None if m is None else f"{'success' if m[2] == 'success_rate' else 'env_steps'}_mid{m[1]}"
+
+
+def mid_columns(df: pd.DataFrame) -> list[str]:
+    """The readings' columns of ``df``, by reading, success before env steps."""
+    cols = [c for c in df.columns if MID_COLUMN.fullmatch(c)]
+    return sorted(cols, key=lambda c: (int(MID_COLUMN.fullmatch(c)[2]), not c.startswith("success")))
 
 
 class ReportError(RuntimeError):
@@ -64,7 +80,8 @@ def normalize(df: pd.DataFrame) -> pd.DataFrame:
     """The tidy table with every column of ``COLUMNS`` in its type and a stable row order, whether it
     came from the store or from a CSV (so both give the same tables)."""
     df = df.copy()
-    for col, typ in COLUMNS.items():
+    mids = mid_columns(df)
+    for col, typ in {**COLUMNS, **dict.fromkeys(mids, "float64")}.items():
         if col not in df:
             df[col] = "" if typ == "str" else np.nan
         if typ == "str":
@@ -73,7 +90,7 @@ def normalize(df: pd.DataFrame) -> pd.DataFrame:
             df[col] = pd.to_numeric(df[col], errors="coerce").fillna(-1).astype("int64")
         else:
             df[col] = pd.to_numeric(df[col], errors="coerce").astype("float64")
-    return df[list(COLUMNS)].sort_values(["cell", "seed", "run_id", "epoch"]).reset_index(drop=True)
+    return df[[*COLUMNS, *mids]].sort_values(["cell", "seed", "run_id", "epoch"]).reset_index(drop=True)
 
 
 def write_csv(df: pd.DataFrame, path: str | Path) -> None:
@@ -167,7 +184,8 @@ def gather(profile: str, uri: str = DEFAULT_URI, unfinished: bool = False) -> tu
         if base["demo_success_rate"] in (None, "None"):
             base["demo_success_rate"] = None
         per_epoch: dict[int, dict] = {}
-        for key, col in METRICS.items():
+        mids = {k: mid_column(k) for k in run.data.metrics if mid_column(k)}
+        for key, col in {**METRICS, **mids}.items():
             for m in client.get_metric_history(run.info.run_id, key):
                 per_epoch.setdefault(int(m.step), {})[col] = m.value
         for epoch in sorted(per_epoch):

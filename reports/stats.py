@@ -69,6 +69,11 @@ class Curves:
     per_process: np.ndarray  # (seeds,) seeds that shared the run's process (1 = alone)
     eval_episodes: float = float("nan")  # evaluation episodes per epoch (the runs' param)
     dropped: int = 0  # epochs of longer seeds cut to the common length
+    # (seeds x epochs x E) every reading of the value in each epoch, in order, the epoch's end (``raw``) last,
+    # and its env steps: E = 1 where the runs read once an epoch, else train.evals_per_epoch (NaN where a
+    # seed has fewer); None: ``raw`` and ``env_steps`` are the readings
+    readings: np.ndarray | None = None
+    reading_steps: np.ndarray | None = None
 
     @property
     def n(self) -> int:
@@ -76,8 +81,15 @@ class Curves:
 
     def cut(self, e: int) -> "Curves":
         """The first ``e`` epochs."""
+        r, rs = (None, None) if self.readings is None else (self.readings[:, :e], self.reading_steps[:, :e])
         return Curves(self.seeds, self.epochs[:e], self.raw[:, :e], self.smooth[:, :e], self.env_steps[:, :e],
-                      self.wall_time_s[:, :e], self.per_process, self.eval_episodes, self.dropped)
+                      self.wall_time_s[:, :e], self.per_process, self.eval_episodes, self.dropped, r, rs)
+
+    def all_readings(self) -> tuple[np.ndarray, np.ndarray]:
+        """(seeds x epochs x E) the readings and their env steps (E = 1: the epochs' own)."""
+        if self.readings is None:
+            return self.raw[..., None], self.env_steps[..., None]
+        return self.readings, self.reading_steps
 
 
 def seeds_per_process(df: pd.DataFrame) -> pd.Series:
@@ -112,10 +124,21 @@ def curves(df: pd.DataFrame, cfg: StatsConfig, value: str = "success") -> Curves
     seeds = piv[value].index.to_numpy()
     k = df.groupby("seed")["seeds_per_process"].max().reindex(seeds).to_numpy(float)
     n_eval = df["eval_episodes"].dropna() if "eval_episodes" in df else pd.Series(dtype=float)
+    readings = reading_steps = None
+    parts = sorted({int(c.removeprefix("success_mid")) for c in df.columns if c.startswith("success_mid")
+                    and df[c].notna().any()}) if value == "success" else []
+    if parts:  # train.evals_per_epoch > 1: the readings between cycles, then the epoch's end
+        def grid(col):
+            if col not in df:
+                return np.full((len(seeds), e), np.nan)
+            return df.pivot_table(index="seed", columns="epoch", values=col, aggfunc="mean", dropna=False) \
+                .reindex(index=seeds, columns=epochs).to_numpy(float)
+        readings = np.stack([grid(f"success_mid{i}") for i in parts] + [m[value]], axis=-1)
+        reading_steps = np.stack([grid(f"env_steps_mid{i}") for i in parts] + [m["env_steps"]], axis=-1)
     return Curves(seeds=seeds, epochs=epochs, raw=m[value], smooth=np.stack([smooth(r, cfg) for r in m[value]]),
                   env_steps=m["env_steps"], wall_time_s=m["wall_time_s"], per_process=k,
                   eval_episodes=float(n_eval.mode().iloc[0]) if len(n_eval) else float("nan"),
-                  dropped=int((length - e).sum()))
+                  dropped=int((length - e).sum()), readings=readings, reading_steps=reading_steps)
 
 
 def common(*cs: Curves) -> list[Curves]:
@@ -153,20 +176,37 @@ def at_index(x: np.ndarray, idx: np.ndarray) -> np.ndarray:
     return np.where(idx >= 0, x[rows, np.maximum(idx, 0)], np.nan)
 
 
+def crossing(values: np.ndarray, steps: np.ndarray, threshold: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(seeds x readings) in time order -> (steps_to, steps_before, index): the env steps of each seed's first
+    reading at or above ``threshold`` (NaN where none is), those of the finite reading before it (0 where it is
+    the first), and its index (-1 where none). Success is only read at readings, so the seed crossed somewhere
+    after ``steps_before`` and by ``steps_to``. NaN readings (a reading a seed lacks) are skipped."""
+    hit = first_reach(values, threshold)
+    before = np.zeros(len(hit))
+    for s, h in enumerate(hit):
+        earlier = np.flatnonzero(np.isfinite(values[s, :max(h, 0)]))
+        before[s] = steps[s, earlier[-1]] if h > 0 and len(earlier) else 0.0
+    return at_index(steps, hit), np.where(hit >= 0, before, np.nan), hit
+
+
 def per_seed(c: Curves, cfg: StatsConfig) -> pd.DataFrame:
-    """One row per seed: best raw, final, AUC, and env steps, epochs and minutes (per seed) to ``threshold``
-    (NaN where the seed never reaches it). Success is read once an epoch, so a seed crossed ``threshold``
-    somewhere after ``steps_before`` (the env steps of the evaluation before, 0 at the first) and by ``steps_to``."""
-    hit = first_reach(c.raw, cfg.threshold)
+    """One row per seed: best raw, final, AUC (of the epochs' readings), and env steps, epochs and minutes (per
+    seed) to ``threshold`` from every reading (``crossing``; NaN where the seed never reaches it), the epoch and
+    minutes those of the epoch that holds the reading. Read once an epoch, a seed crossed ``threshold`` somewhere
+    in the epoch's env steps; ``train.evals_per_epoch`` E reads it E times as finely."""
+    r, rs = c.all_readings()
+    e = r.shape[-1]
+    steps_to, steps_before, hit = crossing(r.reshape(len(r), -1), rs.reshape(len(r), -1), cfg.threshold)
+    epoch = np.where(hit >= 0, hit // e, -1)
     return pd.DataFrame({
         "seed": c.seeds,
         "best_raw": best_raw(c.raw),
         "final": final(c.raw, cfg.final_window),
         "auc": auc(c.raw),
-        "steps_to": at_index(c.env_steps, hit),
-        "steps_before": np.where(hit == 0, 0.0, at_index(c.env_steps, hit - 1)),
-        "epochs_to": np.where(hit >= 0, hit + 1, np.nan),
-        "minutes_to": at_index(c.wall_time_s, hit) / 60.0,
+        "steps_to": steps_to,
+        "steps_before": steps_before,
+        "epochs_to": np.where(epoch >= 0, epoch + 1, np.nan),
+        "minutes_to": at_index(c.wall_time_s, epoch) / 60.0,
         "per_process": c.per_process,
     })
 

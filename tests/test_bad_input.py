@@ -36,6 +36,9 @@ BAD = [
     ("train.epochs=0", "train.epochs=0 must be at least 1"),
     ("train.episodes_per_epoch=-2", "train.episodes_per_epoch=-2 must be at least 1"),
     ("train.eval_episodes=-1", "train.eval_episodes=-1 must be at least 1"),
+    # 4 episodes an epoch, 2 side by side: 2 cycles, so at most 2 readings
+    ("train.evals_per_epoch=0", "train.evals_per_epoch=0 must be between 1 and the epoch's 2 collection cycles"),
+    ("train.evals_per_epoch=3", "train.evals_per_epoch=3 must be between 1 and the epoch's 2 collection cycles"),
     ("caher.lambda_h=0", "caher.lambda_h=0.0 is outside (0, 1]"),
     ("caher.lambda_h=1.5", "caher.lambda_h=1.5 is outside (0, 1]"),
     ("replay.relabel_prob=1.2", "replay.relabel_prob=1.2 is outside [0, 1]"),

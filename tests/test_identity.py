@@ -32,12 +32,14 @@ def test_every_command_defaults_to_the_one_tracking_uri():
 
 def test_the_key_lists_name_real_config_keys_and_a_resume_never_makes_another_run():
     cfg = OmegaConf.structured(Config(algo="td3_caher"))
-    for key in (*identity.VOLATILE, *identity.RESUMABLE, *identity.LEGACY_DEFAULTS):
+    for key in (*identity.VOLATILE, *identity.RESUMABLE, *identity.LEGACY_DEFAULTS, *identity.UNDIGESTED_AT):
         assert OmegaConf.select(cfg, key, default=_UNSET, throw_on_missing=False) is not _UNSET, key
     # a key a resume may change must not identify the run, else the resumed run would be "changed" for a sweep
     assert set(identity.RESUMABLE) <= set(identity.VOLATILE)
     for key, old in identity.LEGACY_DEFAULTS.items():
         assert OmegaConf.select(cfg, key) != old  # else it would need no legacy default
+    for key, before in identity.UNDIGESTED_AT.items():
+        assert OmegaConf.select(cfg, key) == before  # the default: runs that do not set it keep their digest
 
 
 def test_comparable_drops_the_volatile_keys_only():
@@ -73,8 +75,12 @@ def test_the_config_digest_fingerprints_what_comparable_keeps():
     assert re.fullmatch(r"[0-9a-f]{16}", a) and digest() == a
     for key, value in (("device", "cuda"), ("train.epochs", 99), ("demos.path", "/x.npz"), ("mlflow.tracking_uri", "y")):
         assert digest(key, value) == a, key
-    for key, value in (("agent.tau", 0.05), ("seed", 3), ("caher.ranking", "per_part"), ("agent.precision", "bf16")):
+    for key, value in (("agent.tau", 0.05), ("seed", 3), ("caher.ranking", "per_part"), ("agent.precision", "bf16"),
+                       ("train.evals_per_epoch", 5)):
         assert digest(key, value) != a, key
+    # a key added later, at the value every run had before it: the digest a committed CSV holds for such a run
+    assert "evals_per_epoch" not in identity.comparable(OmegaConf.to_object(base))["train"]
+    assert identity.comparable(OmegaConf.to_object(base))["train"]["eval_episodes"] == base.train.eval_episodes
 
 
 def test_cell_key_names_the_grid_cell_and_runs_without_demos_share_one():

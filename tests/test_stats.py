@@ -91,6 +91,38 @@ def test_per_seed_quantities_of_a_known_curve():
     assert q.loc[1, "steps_to"] == 5000 and q.loc[1, "steps_before"] == 0
 
 
+def test_readings_between_cycles_place_a_seeds_crossing_within_its_epoch():
+    """train.evals_per_epoch = 5 reads success every 1 k env steps: a seed that reads 0.5 first at 12 k (epoch 3's
+    second reading) crossed in (11 k, 12 k], not somewhere in (10 k, 15 k]; its epoch and minutes stay epoch 3's.
+    A seed without the readings (a run read once an epoch) is read as before; a reading it lacks is skipped."""
+    import pandas as pd
+
+    rows = []
+    for seed in (0, 1):
+        for e in (1, 2, 3):
+            row = {"seed": seed, "epoch": e, "success": [0.0, 0.2, 0.9][e - 1], "env_steps": 5000.0 * e,
+                   "wall_time_s": 60.0 * e, "seeds_per_process": 1.0, "eval_episodes": 20.0}
+            for i in range(1, 5) if seed == 0 else ():
+                row[f"success_mid{i}"] = 0.6 if e == 3 and i in (2, 3) else 0.1
+                row[f"env_steps_mid{i}"] = 5000.0 * (e - 1) + 1000.0 * i
+            rows.append(row)
+    df = pd.DataFrame(rows)
+    c = stats.curves(df, CFG)
+    r, rs = c.all_readings()
+    assert r.shape == (2, 3, 5) and rs[0, 2].tolist() == [11e3, 12e3, 13e3, 14e3, 15e3] and np.isnan(r[1, :, :4]).all()
+    q = stats.per_seed(c, CFG).set_index("seed")
+    assert (q.loc[0, "steps_before"], q.loc[0, "steps_to"], q.loc[0, "epochs_to"], q.loc[0, "minutes_to"]) == (11e3, 12e3, 3, 3.0)
+    assert (q.loc[1, "steps_before"], q.loc[1, "steps_to"], q.loc[1, "epochs_to"]) == (10e3, 15e3, 3)
+    df.loc[(df.seed == 0) & (df.epoch == 3), "success_mid1"] = np.nan  # a reading it lacks: the one before counts
+    df.loc[(df.seed == 0) & (df.epoch == 3), "success_mid2"] = np.nan
+    q = stats.per_seed(stats.curves(df, CFG), CFG).set_index("seed")
+    assert (q.loc[0, "steps_before"], q.loc[0, "steps_to"]) == (10e3, 13e3)
+    # five seeds a side read at 1 k: the interval of the ratio is far narrower than at 5 k
+    fine = stats.read_log_ratio([12e3] * 5, [11e3] * 5, [7e3] * 5, [6e3] * 5, CFG)
+    coarse = stats.read_log_ratio([15e3] * 5, [10e3] * 5, [10e3] * 5, [5e3] * 5, CFG)
+    assert fine[2] - fine[1] < (coarse[2] - coarse[1]) / 3 and stats.read_interval(fine[1], fine[2], 0.0, "greater") == stats.YES
+
+
 def test_a_speed_read_once_an_evaluation_is_as_uncertain_as_its_readings():
     """Seeds that all read 20 k against seeds that all read 15 k crossed somewhere in (15 k, 20 k] and (10 k, 15 k]:
     their ratio lies anywhere from 1.0 to 2.0, not at 1.33 exactly, and it is not read as a difference."""

@@ -295,3 +295,52 @@ def test_help_names_the_app_and_only_real_choices(run_python):
     assert p.returncode == 0 and p.stdout.startswith("caher-train: ")
     assert "powered by Hydra" not in p.stdout and "schema" not in p.stdout.split("== Config ==")[0]
     assert "task: pick_and_place, push, reach\n" in p.stdout
+
+
+def test_readings_between_cycles_leave_training_as_it_was_and_reach_the_tidy_table(tmp_path, monkeypatch):
+    """train.evals_per_epoch=2: one more reading of success halfway through each epoch, on episodes of its own
+    seeds, for each of 2 stacked seeds; every epoch metric (losses, success, env steps) is what the run gives
+    with one evaluation an epoch, and the readings reach caher-report's tidy table with their env steps."""
+    from caher.trainer import Trainer, eval_seed
+    from experiments.train import compose
+    from reports import gather, stats
+
+    monkeypatch.chdir(tmp_path)
+    uri = f"sqlite:///{tmp_path}/mlruns.db"
+    base = ["algo=td3_her", "task=reach", "train.epochs=2", "train.episodes_per_epoch=4", "train.n_envs=2",
+            "train.updates_per_cycle=3", "train.eval_episodes=2", "train.progress=false", "train.torch_threads=1",
+            "train.vector_env=inline", "train.seeds_per_process=2"]
+    seen = []
+    evaluate = Trainer.evaluate
+
+    def spy(self, epoch, part=0):
+        seen.append((epoch, part))
+        return evaluate(self, epoch, part)
+
+    monkeypatch.setattr(Trainer, "evaluate", spy)
+    once = Trainer(compose([*base, "mlflow.enabled=false"]), tmp_path / "once")
+    once.run()
+    assert seen == [(1, 0), (2, 0)]
+    seen.clear()
+    twice = Trainer(compose([*base, "train.evals_per_epoch=2", f"mlflow.tracking_uri={uri}",
+                              "mlflow.experiment=caher-tiny"]), tmp_path / "twice")
+    twice.run()
+    assert seen == [(1, 1), (1, 0), (2, 1), (2, 0)]  # after the first of the epoch's 2 cycles, then at its end
+    assert eval_seed(0, 1, 0, 2, part=1) not in {eval_seed(s, e, i, 2) for s in (0, 1) for e in (1, 2) for i in (0, 1)}
+    volatile = ("time/", "wall_time_s", "torch_threads")
+    for a, b in zip(once.seats, twice.seats):
+        for ma, mb in zip(a.history, b.history):
+            mid = {k for k in mb if k.startswith("eval/mid")}
+            assert mid == {"eval/mid1/success_rate", "eval/mid1/env_steps"}
+            assert {k: v for k, v in ma.items() if not k.startswith(volatile)} == \
+                {k: v for k, v in mb.items() if not k.startswith(volatile) and k not in mid}
+        assert [m["eval/mid1/env_steps"] for m in b.history] == [100, 300]  # 2 episodes of 50 steps, then 4 more
+    df, _ = gather.gather("tiny", uri)
+    assert sorted(df["env_steps_mid1"]) == [100, 100, 300, 300] and df["success_mid1"].between(0, 1).all()
+    path = tmp_path / "runs.csv"
+    gather.write_csv(df, path)
+    back = gather.read_csv(path)
+    assert list(back.columns[-2:]) == ["success_mid1", "env_steps_mid1"]
+    c = stats.curves(back, stats.StatsConfig())
+    r, rs = c.all_readings()
+    assert r.shape == (2, 2, 2) and rs[0].tolist() == [[100, 200], [300, 400]]

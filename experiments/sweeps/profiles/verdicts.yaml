@@ -13,8 +13,9 @@
 # - Checked on this profile's own Table 1 cells (td3_caher, 5 seeds, reports/results/verdicts/table1/;
 #   `caher-report curves --window 3`): PickAndPlace 0.82 / 0.91 / 0.90 over epochs 7-9 / 10-12 / 13-15,
 #   Push 0.86 / 0.91 over epochs 7-9 / 10-12: both flat over their last 6 epochs, within the intervals.
-# - 20 eval episodes (as quick): the verdicts compare env steps to a threshold of the EMA-smoothed curve, where
-#   20 episodes' noise (+-0.1) is averaged over epochs; 100 would add a fifth of each epoch's env steps.
+# - 20 eval episodes (as quick): a reading's success has a standard error of about 0.11 at 0.5; 100 would add a
+#   fifth of each epoch's env steps. The speed verdicts take each seed's first raw reading at or above 0.5, once
+#   an epoch here, so their intervals are as wide as an epoch's 5 k env steps (docs/reports.md, Statistics).
 # - seeds_per_job 5: a td3_caher, ddpg or ddpg_her cell's 5 seeds in one process (docs/stacked.md);
 #   DDPGfD and GAIL run one seed per process.
 # A grid cut off resumes where it stopped (its run dirs), and a grid run over several machines finishes
