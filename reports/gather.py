@@ -184,7 +184,7 @@ def gather(profile: str, uri: str = DEFAULT_URI, unfinished: bool = False) -> tu
         if base["demo_success_rate"] in (None, "None"):
             base["demo_success_rate"] = None
         per_epoch: dict[int, dict] = {}
-        mids = {k: mid_column(k) for k in run.data.metrics if mid_column(k)}
+        mids = {k: col for k in run.data.metrics if (col := mid_column(k))}
         for key, col in {**METRICS, **mids}.items():
             for m in client.get_metric_history(run.info.run_id, key):
                 per_epoch.setdefault(int(m.step), {})[col] = m.value

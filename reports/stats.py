@@ -113,28 +113,26 @@ def curves(df: pd.DataFrame, cfg: StatsConfig, value: str = "success") -> Curves
     if df.empty:
         return None
     df = df.assign(wall_time_s=seed_wall_time_s(df), seeds_per_process=seeds_per_process(df))
+    # train.evals_per_epoch > 1: the readings between an epoch's cycles (the tidy table's success_mid<i>, env_steps_mid<i>)
+    parts = sorted({int(c.removeprefix("success_mid")) for c in df.columns if c.startswith("success_mid")
+                    and df[c].notna().any()}) if value == "success" else []
+    mids = [c for i in parts for c in (f"success_mid{i}", f"env_steps_mid{i}") if c in df]
     piv = {c: df.pivot_table(index="seed", columns="epoch", values=c, aggfunc="mean")
-           for c in (value, "env_steps", "wall_time_s")}
+           for c in (value, "env_steps", "wall_time_s", *mids)}
     length = piv[value].notna().cumprod(axis=1).sum(axis=1)  # contiguous epochs 1..k per seed
     e = int(length.min()) if len(length) else 0
     if e == 0:
         return None
     epochs = np.arange(1, e + 1)
-    m = {c: p.reindex(columns=epochs).to_numpy(float) for c, p in piv.items()}
     seeds = piv[value].index.to_numpy()
+    m = {c: p.reindex(index=seeds, columns=epochs).to_numpy(float) for c, p in piv.items()}
     k = df.groupby("seed")["seeds_per_process"].max().reindex(seeds).to_numpy(float)
     n_eval = df["eval_episodes"].dropna() if "eval_episodes" in df else pd.Series(dtype=float)
     readings = reading_steps = None
-    parts = sorted({int(c.removeprefix("success_mid")) for c in df.columns if c.startswith("success_mid")
-                    and df[c].notna().any()}) if value == "success" else []
-    if parts:  # train.evals_per_epoch > 1: the readings between cycles, then the epoch's end
-        def grid(col):
-            if col not in df:
-                return np.full((len(seeds), e), np.nan)
-            return df.pivot_table(index="seed", columns="epoch", values=col, aggfunc="mean", dropna=False) \
-                .reindex(index=seeds, columns=epochs).to_numpy(float)
-        readings = np.stack([grid(f"success_mid{i}") for i in parts] + [m[value]], axis=-1)
-        reading_steps = np.stack([grid(f"env_steps_mid{i}") for i in parts] + [m["env_steps"]], axis=-1)
+    if parts:  # each epoch's readings in order, its end last
+        lacking = np.full((len(seeds), e), np.nan)
+        readings = np.stack([m[f"success_mid{i}"] for i in parts] + [m[value]], axis=-1)
+        reading_steps = np.stack([m.get(f"env_steps_mid{i}", lacking) for i in parts] + [m["env_steps"]], axis=-1)
     return Curves(seeds=seeds, epochs=epochs, raw=m[value], smooth=np.stack([smooth(r, cfg) for r in m[value]]),
                   env_steps=m["env_steps"], wall_time_s=m["wall_time_s"], per_process=k,
                   eval_episodes=float(n_eval.mode().iloc[0]) if len(n_eval) else float("nan"),
