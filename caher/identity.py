@@ -9,6 +9,8 @@
   every one of them is also in :data:`VOLATILE`, so that a run resumed with one of them is still the same run;
 * :data:`LEGACY_DEFAULTS` — keys added after runs were saved without them, set to how those runs behaved;
 * :data:`UNDIGESTED_AT` — keys added after runs were digested without them, left out of the digest at that value;
+* the names of an epoch's readings of success between its cycles (``train.evals_per_epoch`` > 1): the
+  trainer's MLflow metrics and the tidy table's columns (:func:`reading_metric`, :func:`reading_column`);
 * the run dir's file names (``*_FILE``) and :data:`DEFAULT_TRACKING_URI`, the MLflow store of every command
   that is given none (``caher-train``, ``caher-sweep``, ``caher-tune``, ``caher-report``; the Makefile's
   ``make mlflow-ui`` repeats it, since make cannot import it).
@@ -20,6 +22,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import re
 from pathlib import Path
 
 # -- the MLflow store ---------------------------------------------------------------------------------------
@@ -56,6 +59,44 @@ LEGACY_DEFAULTS = {"caher.fit_demos": True}
 # Keys added after runs were digested without them, left out of :func:`comparable` at the value every run had
 # before (so those runs' digests, committed in CSVs, stay theirs); another value makes another run.
 UNDIGESTED_AT = {"train.evals_per_epoch": 1}
+
+# -- an epoch's readings between its cycles (train.evals_per_epoch > 1) -------------------------------------
+# Reading i of an epoch is logged with the epoch as eval/mid<i>/success_rate and eval/mid<i>/env_steps
+# (caher.trainer); the tidy table (reports.gather) holds them as success_mid<i> and env_steps_mid<i>, which
+# reports.stats reads. Metric leaf -> column stem, success first:
+READINGS = {"success_rate": "success", "env_steps": "env_steps"}
+_READING_METRIC = re.compile(r"eval/mid(\d+)/(%s)" % "|".join(READINGS))
+_READING_COLUMN = re.compile(r"(%s)_mid(\d+)" % "|".join(READINGS.values()))
+
+
+def reading_metric(part: int, leaf: str) -> str:
+    """The MLflow metric of reading ``part`` of an epoch: ``leaf`` is a key of :data:`READINGS`."""
+    assert leaf in READINGS, leaf
+    return f"eval/mid{part}/{leaf}"
+
+
+def reading_column(part: int, stem: str) -> str:
+    """The tidy table's column of reading ``part``: ``stem`` is a value of :data:`READINGS`."""
+    assert stem in READINGS.values(), stem
+    return f"{stem}_mid{part}"
+
+
+def column_of_reading_metric(metric: str) -> str | None:
+    """The tidy table's column for an MLflow metric of a reading, or None for any other metric."""
+    m = _READING_METRIC.fullmatch(metric)
+    return None if m is None else reading_column(int(m[1]), READINGS[m[2]])
+
+
+def reading_columns(columns) -> list[str]:
+    """The readings' columns among ``columns``, by reading, success before env steps."""
+    order = list(READINGS.values())
+    found = [(int(m[2]), order.index(m[1]), c) for c in columns if (m := _READING_COLUMN.fullmatch(str(c)))]
+    return [c for *_, c in sorted(found)]
+
+
+def reading_parts(columns) -> list[int]:
+    """The readings (``i`` of ``success_mid<i>``) among ``columns``, in order."""
+    return sorted({int(m[2]) for c in columns if (m := _READING_COLUMN.fullmatch(str(c))) and m[1] == "success"})
 
 
 def fmt_number(x: float) -> str:

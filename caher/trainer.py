@@ -33,7 +33,8 @@ from .agent import resolve_device
 from .collect import ProcessEpisodeBatch, explore_seed, run_episodes
 from .config import Config, TrainConfig
 from .envs import TASKS, EnvSpec, EpisodeBatch, episode_batch, make_env, resolve_vector_mode, reward_fn
-from .identity import CHECKPOINT_FILE, CONFIG_FILE, EVAL_FILE, JOB_FILE, POLICY_FILE, STATUS_FILE, resumable
+from .identity import (CHECKPOINT_FILE, CONFIG_FILE, EVAL_FILE, JOB_FILE, POLICY_FILE, STATUS_FILE, reading_metric,
+                       resumable)
 from .smoothing import ema_step
 from .stacked import SeedStack
 from .tracking import Tracker, run_name, run_tags
@@ -528,8 +529,8 @@ class Trainer:
                 with watch("eval"):
                     evs = self.evaluate(epoch, part)
                 for j, seat in enumerate(self.seats):
-                    mid[j][f"eval/mid{part}/success_rate"] = rate(evs[j]["success"])
-                    mid[j][f"eval/mid{part}/env_steps"] = seat.progress.env_steps
+                    mid[j][reading_metric(part, "success_rate")] = rate(evs[j]["success"])
+                    mid[j][reading_metric(part, "env_steps")] = seat.progress.env_steps
         return train_success, upd, mid
 
     def guard_params(self) -> None:

@@ -6,14 +6,13 @@ from __future__ import annotations
 
 import logging
 import os
-import re
 import tempfile
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from caher.identity import DEFAULT_TRACKING_URI
+from caher.identity import DEFAULT_TRACKING_URI, column_of_reading_metric, reading_columns
 from caher.tracking import sqlite_path
 
 from .paper import MAKE_TARGET
@@ -47,23 +46,6 @@ METRICS = {"eval/success_rate": "success", "eval/success_rate_ema": "success_ema
            "updates": "updates", "wall_time_s": "wall_time_s"}
 EPOCH_COLUMNS = {"epoch": "int64", **{c: "float64" for c in METRICS.values()}}
 COLUMNS = {**RUN_COLUMNS, **EPOCH_COLUMNS}
-# An epoch's readings between its cycles (train.evals_per_epoch > 1): eval/mid<i>/success_rate and
-# eval/mid<i>/env_steps -> success_mid<i>, env_steps_mid<i>; only where runs logged them.
-MID_METRIC = re.compile(r"eval/mid(\d+)/(success_rate|env_steps)")
-MID_COLUMN = re.compile(r"(success|env_steps)_mid(\d+)")
-
-
-def mid_column(metric: str) -> str | None:
-    m = MID_METRIC.fullmatch(metric)
-    return None if m is None else f"{'success' if m[2] == 'success_rate' else 'env_steps'}_mid{m[1]}"
-
-
-def mid_columns(df: pd.DataFrame) -> list[str]:
-    """The readings' columns of ``df``, by reading, success before env steps."""
-    cols = [c for c in df.columns if MID_COLUMN.fullmatch(c)]
-    return sorted(cols, key=lambda c: (int(MID_COLUMN.fullmatch(c)[2]), not c.startswith("success")))
-
-
 class ReportError(RuntimeError):
     """A one-line error for the user (exit 2, no traceback)."""
 
@@ -80,7 +62,7 @@ def normalize(df: pd.DataFrame) -> pd.DataFrame:
     """The tidy table with every column of ``COLUMNS`` in its type and a stable row order, whether it
     came from the store or from a CSV (so both give the same tables)."""
     df = df.copy()
-    mids = mid_columns(df)
+    mids = reading_columns(df.columns)  # an epoch's readings between its cycles, only where runs logged them
     for col, typ in {**COLUMNS, **dict.fromkeys(mids, "float64")}.items():
         if col not in df:
             df[col] = "" if typ == "str" else np.nan
@@ -184,7 +166,7 @@ def gather(profile: str, uri: str = DEFAULT_URI, unfinished: bool = False) -> tu
         if base["demo_success_rate"] in (None, "None"):
             base["demo_success_rate"] = None
         per_epoch: dict[int, dict] = {}
-        mids = {k: col for k in run.data.metrics if (col := mid_column(k))}
+        mids = {k: col for k in run.data.metrics if (col := column_of_reading_metric(k))}
         for key, col in {**METRICS, **mids}.items():
             for m in client.get_metric_history(run.info.run_id, key):
                 per_epoch.setdefault(int(m.step), {})[col] = m.value

@@ -26,6 +26,7 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
+from caher.identity import reading_column, reading_parts  # plain data
 from caher.smoothing import ema, ema_bias_corrected  # eq. 20, numpy only
 
 EMA_FORMS = ("bias-corrected", "anchored")
@@ -114,9 +115,9 @@ def curves(df: pd.DataFrame, cfg: StatsConfig, value: str = "success") -> Curves
         return None
     df = df.assign(wall_time_s=seed_wall_time_s(df), seeds_per_process=seeds_per_process(df))
     # train.evals_per_epoch > 1: the readings between an epoch's cycles (the tidy table's success_mid<i>, env_steps_mid<i>)
-    parts = sorted({int(c.removeprefix("success_mid")) for c in df.columns if c.startswith("success_mid")
-                    and df[c].notna().any()}) if value == "success" else []
-    mids = [c for i in parts for c in (f"success_mid{i}", f"env_steps_mid{i}") if c in df]
+    parts = [i for i in reading_parts(df.columns) if df[reading_column(i, "success")].notna().any()] \
+        if value == "success" else []
+    mids = [c for i in parts for c in (reading_column(i, "success"), reading_column(i, "env_steps")) if c in df]
     piv = {c: df.pivot_table(index="seed", columns="epoch", values=c, aggfunc="mean")
            for c in (value, "env_steps", "wall_time_s", *mids)}
     length = piv[value].notna().cumprod(axis=1).sum(axis=1)  # contiguous epochs 1..k per seed
@@ -131,8 +132,9 @@ def curves(df: pd.DataFrame, cfg: StatsConfig, value: str = "success") -> Curves
     readings = reading_steps = None
     if parts:  # each epoch's readings in order, its end last
         lacking = np.full((len(seeds), e), np.nan)
-        readings = np.stack([m[f"success_mid{i}"] for i in parts] + [m[value]], axis=-1)
-        reading_steps = np.stack([m.get(f"env_steps_mid{i}", lacking) for i in parts] + [m["env_steps"]], axis=-1)
+        readings = np.stack([m[reading_column(i, "success")] for i in parts] + [m[value]], axis=-1)
+        reading_steps = np.stack([m.get(reading_column(i, "env_steps"), lacking) for i in parts] + [m["env_steps"]],
+                                 axis=-1)
     return Curves(seeds=seeds, epochs=epochs, raw=m[value], smooth=np.stack([smooth(r, cfg) for r in m[value]]),
                   env_steps=m["env_steps"], wall_time_s=m["wall_time_s"], per_process=k,
                   eval_episodes=float(n_eval.mode().iloc[0]) if len(n_eval) else float("nan"),
