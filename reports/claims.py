@@ -112,7 +112,10 @@ def compare(ctx: Context, a: Side, b: Side, q: str, kind: str, threshold: float,
     if q == "speed":
         est = f"env-steps ratio {math.exp(d):.2f} [{math.exp(lo):.2f}, {math.exp(hi):.2f}]" if not np.isnan(lo) else \
             f"env-steps ratio {math.exp(d):.2f} (no interval)"
-        how = f"{method} on log env steps, each seed's crossing anywhere between two evaluations"
+        # a seed crossed somewhere after the reading before the one that found it (reports.stats.crossing)
+        span = np.nanmedian(np.concatenate([q["steps_to"] - q["steps_before"] for q in (qa, qb)]))
+        how = f"{method} on log env steps, each seed's crossing anywhere in the {_steps(span)} env steps before " \
+              "the reading that found it"
     else:
         digits = 4 if q == "values" and np.isfinite(d) and 0 < abs(d) < 0.05 else 2
         f = f"{{:+.{digits}f}}"

@@ -120,9 +120,9 @@ def test_floor_uses_the_runs_own_eval_episodes_or_says_it_pooled():
 
 # ---- claims --------------------------------------------------------------------------------------------------
 
-def _t1(reach: dict[str, int], seeds=range(5), at_floor=("gail", "ddpg", "ddpg_her"), profile="quick"):
+def _t1(reach: dict[str, int], seeds=range(5), at_floor=("gail", "ddpg", "ddpg_her"), profile="quick", detail=False):
     """Table 1 on push: each learning algo's seeds jump from 0.2 to 0.9 at epoch ``reach[algo]``; the others sit
-    on the floor (0.1)."""
+    on the floor (0.1). ``detail``: each claim's evidence line instead of its answer."""
     parts = []
     for algo in ("gail", "ddpg", "ddpg_her", "ddpgfd", "td3_caher"):
         if algo in at_floor:
@@ -133,7 +133,7 @@ def _t1(reach: dict[str, int], seeds=range(5), at_floor=("gail", "ddpg", "ddpg_h
     c = ctx(profile=profile)
     _, g1 = tables.method_table(pd.concat(parts), "table1", c)
     _, g2 = tables.method_table(pd.concat(parts), "table2", c)
-    return {v.statement: v.answer for v in claims.table_claims(c, g1, g2)}
+    return {v.statement: v.detail if detail else v.answer for v in claims.table_claims(c, g1, g2)}
 
 
 @pytest.mark.fast
@@ -142,6 +142,9 @@ def test_table1_claims_flip_with_the_runs_and_say_why_they_cannot_tell():
     assert _t1({"ddpgfd": 6, "td3_caher": 6})[same] == YES  # both cross in (25 k, 30 k]: a ratio in [0.83, 1.2]
     # both read 15 k, so each crossed somewhere in (10 k, 15 k]: a ratio anywhere in [0.67, 1.5], not "alike"
     assert _t1({"ddpgfd": 3, "td3_caher": 3})[same] == UNSURE
+    # and the evidence says how finely the crossings were read: once an epoch of 5 k env steps
+    assert "crossing anywhere in the 5 k env steps before the reading that found it" in \
+        _t1({"ddpgfd": 3, "td3_caher": 3}, detail=True)[same]
     assert _t1({"ddpgfd": 6, "td3_caher": 3})[same] == NO
     # GAIL and DDPG at the floor: their comparisons say so, not "no"
     out = _t1({"ddpgfd": 3, "td3_caher": 3})
