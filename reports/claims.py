@@ -6,8 +6,10 @@ threshold the paper's own numbers pass, and a verdict read from the interval of 
 A verdict is, in this order: "no runs: `make ...`" when a side has none; "at chance in this budget" when a side
 is at the chance floor (reports.tables.Context.chance), since a comparison with a method that has not left
 chance says nothing about the method; "success θ not reached in this budget" for a speed whose seeds did not
-all reach the threshold; "too few seeds (n = 3)" below 5 seeds a side (the interval is still printed); else
-yes, no, or cannot tell."""
+all reach the threshold, unless the readings settle it anyway (a seed short of θ crosses, if ever, after its
+last reading, so a side short of θ can still read as slower than one that reached it early:
+reports.stats.read_log_ratio); "too few seeds (n = 3)" below 5 seeds a side (the interval is still printed);
+else yes, no, or cannot tell."""
 
 from __future__ import annotations
 
@@ -98,24 +100,27 @@ def compare(ctx: Context, a: Side, b: Side, q: str, kind: str, threshold: float,
         qa, qb = per_seed(ca, cfg), per_seed(cb, cfg)
         col = "steps_to" if q == "speed" else q
         xa, xb = qa[col].to_numpy(float), qb[col].to_numpy(float)
-        if q == "speed":
-            short = [f"{s.label}: {int((~np.isfinite(x)).sum())} of {len(x)} seeds short"
-                     for s, x in ((a, xa), (b, xb)) if not np.isfinite(x).all()]
-            if short:
-                return Part(statement, not_reached(cfg.threshold), "; ".join(short) + f"; {budget}")
-    if q == "speed":
+    short = []
+    if q == "speed":  # seeds short of the threshold cross, if ever, after their last reading (reports.stats)
+        short = [f"{s.label}: {int(np.isnan(x).sum())} of {len(x)} seeds short" for s, x in ((a, xa), (b, xb))
+                 if np.isnan(x).any()]
         d, lo, hi = read_log_ratio(xa, qa["steps_before"], xb, qb["steps_before"], cfg)
     else:
         d, lo, hi = difference(xa, xb, cfg)
     answer = judge(lo, hi, threshold, kind, len(xa), len(xb), cfg)
+    if short and answer not in (YES, NO):  # the seeds that reached it do not settle the claim
+        return Part(statement, not_reached(cfg.threshold), "; ".join(short) + f"; {budget}")
     method = difference_method(len(xa), len(xb), cfg)
     if q == "speed":
-        est = f"env-steps ratio {math.exp(d):.2f} [{math.exp(lo):.2f}, {math.exp(hi):.2f}]" if not np.isnan(lo) else \
-            f"env-steps ratio {math.exp(d):.2f} (no interval)"
+        point = "" if np.isnan(d) else f"{math.exp(d):.2f} "  # NaN: a side has seeds short of the threshold
+        est = f"env-steps ratio {point}" + (f"[{math.exp(lo):.2f}, {math.exp(hi):.2f}]" if not np.isnan(lo)
+                                             else "(no interval)")
         # a seed crossed somewhere after the reading before the one that found it (reports.stats.crossing)
-        span = np.nanmedian(np.concatenate([q["steps_to"] - q["steps_before"] for q in (qa, qb)]))
+        span = np.nanmedian(np.concatenate([t["steps_to"] - t["steps_before"] for t in (qa, qb)]))
         how = f"{method} on log env steps, each seed's crossing anywhere in the {_steps(span)} env steps before " \
               "the reading that found it"
+        if short:
+            how += f" ({', '.join(short)} of success {cfg.threshold:g}, read as crossing after their last reading)"
     else:
         digits = 4 if q == "values" and np.isfinite(d) and 0 < abs(d) < 0.05 else 2
         f = f"{{:+.{digits}f}}"

@@ -180,13 +180,15 @@ def crossing(values: np.ndarray, steps: np.ndarray, threshold: float) -> tuple[n
     """(seeds x readings) in time order -> (steps_to, steps_before, index): the env steps of each seed's first
     reading at or above ``threshold`` (NaN where none is), those of the finite reading before it (0 where it is
     the first), and its index (-1 where none). Success is only read at readings, so the seed crossed somewhere
-    after ``steps_before`` and by ``steps_to``. NaN readings (a reading a seed lacks) are skipped."""
+    after ``steps_before`` and by ``steps_to``. A seed that never reads ``threshold`` crosses, if ever, after its
+    last reading: its ``steps_before`` is that reading's env steps. NaN readings (a reading a seed lacks) are
+    skipped."""
     hit = first_reach(values, threshold)
     before = np.zeros(len(hit))
     for s, h in enumerate(hit):
-        earlier = np.flatnonzero(np.isfinite(values[s, :max(h, 0)]))
-        before[s] = steps[s, earlier[-1]] if h > 0 and len(earlier) else 0.0
-    return at_index(steps, hit), np.where(hit >= 0, before, np.nan), hit
+        earlier = np.flatnonzero(np.isfinite(values[s, :h if h >= 0 else values.shape[1]]))
+        before[s] = steps[s, earlier[-1]] if h != 0 and len(earlier) else 0.0
+    return at_index(steps, hit), before, hit
 
 
 def per_seed(c: Curves, cfg: StatsConfig) -> pd.DataFrame:
@@ -293,11 +295,15 @@ def read_log_ratio(a_to, a_before, b_to, b_before, cfg: StatsConfig) -> tuple[fl
     start of their spans and b's at the end to its upper bound with a's at the end and b's at the start. So
     two groups whose seeds all read the same two values, 15 k against 20 k, get an interval as wide as the
     readings allow, not a point. Unbounded (-inf / +inf) on a side whose seed may have crossed before the
-    first evaluation (``before`` 0)."""
+    first evaluation (``before`` 0). A seed that never reached the threshold (``to`` NaN) crossed, if ever,
+    after ``before`` (its last reading, :func:`crossing`): its span is (before, ∞), so it still bounds one end
+    (a group short of the threshold is slower than one that reached it early), the other end is unbounded,
+    and the point is NaN."""
     a_to, a_before, b_to, b_before = (np.asarray(v, float) for v in (a_to, a_before, b_to, b_before))
-    point = difference(np.log(a_to), np.log(b_to), cfg)[0]
-    lo = -np.inf if (a_before <= 0).any() else difference(np.log(a_before), np.log(b_to), cfg)[1]
-    hi = np.inf if (b_before <= 0).any() else difference(np.log(a_to), np.log(b_before), cfg)[2]
+    a_short, b_short = np.isnan(a_to).any(), np.isnan(b_to).any()
+    point = np.nan if a_short or b_short else difference(np.log(a_to), np.log(b_to), cfg)[0]
+    lo = -np.inf if (a_before <= 0).any() or b_short else difference(np.log(a_before), np.log(b_to), cfg)[1]
+    hi = np.inf if (b_before <= 0).any() or a_short else difference(np.log(a_to), np.log(b_before), cfg)[2]
     return float(point), float(lo), float(hi)
 
 

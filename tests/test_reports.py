@@ -146,6 +146,11 @@ def test_table1_claims_flip_with_the_runs_and_say_why_they_cannot_tell():
     assert "crossing anywhere in the 5 k env steps before the reading that found it" in \
         _t1({"ddpgfd": 3, "td3_caher": 3}, detail=True)[same]
     assert _t1({"ddpgfd": 6, "td3_caher": 3})[same] == NO
+    # ours short of 0.5 in all 30 k env steps, DDPGfD at 15 k: at least twice the env steps, so not alike; with
+    # both short, or DDPGfD as late as 30 k, the readings settle nothing
+    assert _t1({"ddpgfd": 3, "td3_caher": 7})[same] == NO
+    assert "env-steps ratio [2.00, inf]" in _t1({"ddpgfd": 3, "td3_caher": 7}, detail=True)[same]
+    assert _t1({"ddpgfd": 7, "td3_caher": 7})[same] == _t1({"ddpgfd": 6, "td3_caher": 7})[same] == "success 0.5 not reached in this budget"
     # GAIL and DDPG at the floor: their comparisons say so, not "no"
     out = _t1({"ddpgfd": 3, "td3_caher": 3})
     assert out["Push: ours faster than GAIL"] == AT_CHANCE and out["Push: DDPG very poor"] == AT_CHANCE

@@ -84,7 +84,7 @@ def test_per_seed_quantities_of_a_known_curve():
     assert q["auc"].tolist() == pytest.approx([0.4, 0.5, 0.15])
     assert q.loc[0, "steps_to"] == 15000 and q.loc[1, "steps_to"] == 10000 and np.isnan(q.loc[2, "steps_to"])
     assert q.loc[0, "epochs_to"] == 3 and q.loc[1, "minutes_to"] == 2.0
-    assert q.loc[0, "steps_before"] == 10000 and q.loc[1, "steps_before"] == 5000 and np.isnan(q.loc[2, "steps_before"])
+    assert q.loc[0, "steps_before"] == 10000 and q.loc[1, "steps_before"] == 5000 and q.loc[2, "steps_before"] == 20000  # seed 2 never reaches it: after its last reading, if ever
     raw[1][0] = 0.9  # seed 1 now reaches it at the first evaluation: anywhere in (0, 5 k]
     rows = [{**r, "success": raw[r["seed"]][r["epoch"] - 1]} for r in rows]
     q = stats.per_seed(stats.curves(pd.DataFrame(rows), CFG), CFG).set_index("seed")
@@ -142,6 +142,13 @@ def test_a_speed_read_once_an_evaluation_is_as_uncertain_as_its_readings():
     plain = stats.difference(np.log(xa), np.log(xb), CFG)
     d, lo, hi = stats.read_log_ratio(xa, xa - 5e3, xb, xb - 5e3, CFG)
     assert d == pytest.approx(plain[0]) and lo < plain[1] and hi > plain[2]
+    # two seeds short of the threshold in 60 k (to NaN, before their last reading), three at 45-55 k, against
+    # seeds that read 15 k: a lower end well above 1, no upper end, no point; the other way round, no lower end
+    short = stats.read_log_ratio([np.nan, np.nan, 45e3, 50e3, 55e3], [60e3, 60e3, 40e3, 45e3, 50e3], b_to, b_before, CFG)
+    assert np.isnan(short[0]) and short[2] == np.inf and np.isfinite(short[1]) and np.exp(short[1]) > 1.5
+    assert stats.judge(short[1], short[2], 0.0, "greater", 5, 5, CFG) == stats.YES
+    back = stats.read_log_ratio(b_to, b_before, [np.nan, np.nan, 45e3, 50e3, 55e3], [60e3, 60e3, 40e3, 45e3, 50e3], CFG)
+    assert back[1] == -np.inf and np.exp(back[2]) < 1 / 1.5 and stats.judge(back[1], back[2], 0.0, "greater", 5, 5, CFG) == stats.NO
     # a seed that may have crossed before the first evaluation leaves that end open, still a verdict
     d, lo, hi = stats.read_log_ratio(a_to, [0.0, *a_before[1:]], b_to, b_before, CFG)
     assert lo == -np.inf and np.isfinite(hi) and stats.judge(lo, hi, 0.0, "greater", 5, 5, CFG) == stats.UNSURE
