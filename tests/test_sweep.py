@@ -228,6 +228,27 @@ def test_a_plan_composes_each_run_as_caher_train_would_and_skips_cells_no_grid_o
     assert len(cells) == 2 and all("algo=td3_her" in ov for ov in cells), cells
 
 
+def test_a_defs_dir_copy_of_a_grid_with_fewer_axis_values_plans_those_cells_of_the_full_grid(tmp_path, monkeypatch):
+    """A grid trained in parts: a defs_dir copy of a grid under the same name, with fewer demo counts, replaces
+    that grid, and its runs are the full grid's runs for those counts (same run dirs and config digests, so a
+    committed CSV of either counts for the other) tagged with the grid's name, so an export of the grid holds
+    them. (Here the "built-in" folder is a tiny grid's, so that no preset grid is composed.)"""
+    from caher.identity import config_digest
+
+    full_dir = defs(tmp_path / "full", seeds=(0,), methods=("td3_caher",), counts=[20, 200])
+    part_dir = defs(tmp_path / "part", seeds=(0,), methods=("td3_caher",), counts=[20])
+    monkeypatch.setattr(sweep, "BUILTIN", full_dir)
+    monkeypatch.setattr(sweep, "HERE", full_dir)
+    full = {r.key: r for r in sweep.plan_runs(["tiny"], "tiny", tmp_path / "runs")}
+    assert {k.split("/")[3] for k in full} == {"n20", "n200"} and len(full) == 4
+    monkeypatch.setattr(sweep, "HERE", part_dir)
+    part = sweep.plan_runs(["tiny"], "tiny", tmp_path / "runs")
+    assert len(part) == 2 and {r.cell.split("/")[3] for r in part} == {"n20"}
+    for r in part:
+        assert r.experiments == ["tiny"] and r.run_dir == full[r.key].run_dir
+        assert config_digest(r.config()) == config_digest(full[r.key].config()), r.key
+
+
 @pytest.mark.parametrize("args, needle", [
     pytest.param(["tabel1", "profile=smoke"],
                  "unknown experiment 'tabel1': use one of demos, lambda, ratio, table1, table2, all", marks=pytest.mark.fast),
