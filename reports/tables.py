@@ -396,6 +396,9 @@ def grid_table(df: pd.DataFrame, experiment: str, ctx: Context, traj: pd.DataFra
     agg = _agg_header(ns, cfg)
     th = f"{cfg.threshold:g}"
     num_rows, shown_rows = [], []
+    # Each column group's columns in the order of a row that has runs, whichever row comes first: a grid
+    # value without runs in a group fills only two of its columns.
+    order: dict[tuple, list[str]] = {tq: [] for tq in cols}
     for v in values:
         num, shown = {by: v}, {header: label(v)}
         for t, q in cols:
@@ -406,6 +409,7 @@ def grid_table(df: pd.DataFrame, experiment: str, ctx: Context, traj: pd.DataFra
             if c is None:
                 shown.update({f"{T}: final, {agg} (range)": "–", f"{T}: seeds × epochs": "no runs"})
                 continue
+            before = set(shown)
             qs = per_seed(c, cfg)
             ch = ctx.chance(c, t)
             steps, _ = time_cells(qs, c, ch, cfg)
@@ -427,6 +431,7 @@ def grid_table(df: pd.DataFrame, experiment: str, ctx: Context, traj: pd.DataFra
                     num[f"{pre}.{k}"] = aggregate(x, cfg) if len(x) else np.nan
                     shown[f"{T}: {h}"] = agg_cell(x, cfg, lambda y, f=f: _num(y, f))
             shown[f"{T}: seeds × epochs"] = f"{s['seeds']} × {s['epochs']}"
+            order[(t, q)] = order[(t, q)] or [k for k in shown if k not in before]
         num_rows.append(num)
         shown_rows.append(shown)
     meta = {
@@ -437,6 +442,7 @@ def grid_table(df: pd.DataFrame, experiment: str, ctx: Context, traj: pd.DataFra
                              "2000 demos, ratio 1:1)", "Figures 14-15 (effect of the action loss λ), as numbers"),
     }[experiment]
     shown_df = pd.DataFrame(shown_rows)
+    shown_df = shown_df[[header, *(k for tq in cols for k in order[tq])]]
     t = Table(meta[0], meta[1], meta[2], pd.DataFrame(num_rows), shown_df.fillna("–"))
     t.notes = [quantities_note(cfg, ns), floor_note(ctx, {tq[0]: groups[tq] for tq in cols}, "per row")]
     if experiment != "lambda":

@@ -163,6 +163,26 @@ def test_table1_claims_flip_with_the_runs_and_say_why_they_cannot_tell():
     assert out["Pick-and-place, low-quality demos: DDPGfD below ours"] == "no runs: `make reproduce-table2 PROFILE=quick`"
 
 
+@pytest.mark.fast
+def test_a_grid_tables_column_groups_keep_one_order_when_its_first_row_has_no_runs_in_a_group():
+    """Pick-and-place (low) has runs of 2000 demos only, Push (high) of 20 and 2000: the 20-demo row, first,
+    fills two of Pick-and-place's columns, and its columns still come in the order of every other group."""
+    up = [0.2, 0.6, 0.9, 0.9, 0.9, 0.9]
+    parts = []
+    for task, quality, count in (("push", "high", 20), ("push", "high", 2000), ("pick_and_place", "low", 2000)):
+        f = hand_frame({s: up for s in range(5)}, task=task, quality=quality)
+        parts.append(f.assign(demo_count=count, experiments="demos", run_id=f["run_id"] + f"-{quality}-{count}"))
+    t, _ = tables.grid_table(pd.concat(parts), "demos", ctx())
+    groups = {}
+    for col in t.shown.columns[1:]:
+        group, name = col.split(": ", 1)
+        groups.setdefault(group, []).append(name)
+    assert list(groups) == ["Push (high)", "Pick-and-place (low)"]
+    assert groups["Pick-and-place (low)"] == groups["Push (high)"], groups
+    assert groups["Push (high)"][-1] == "seeds × epochs" and groups["Push (high)"][0].startswith("best EMA")
+    assert list(t.shown["Pick-and-place (low): seeds × epochs"]) == ["no runs", "5 × 6"]
+
+
 def _synthetic_claims(kind, epochs=8, **kw):
     kw = {"eval_episodes": 1000, **kw}  # little binomial noise
     recs = synthetic.records(seeds=(0, 1, 2, 3, 4), epochs=epochs, only={"table1", "table2", "ratio"}, **kw)
