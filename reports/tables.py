@@ -441,9 +441,7 @@ def grid_table(df: pd.DataFrame, experiment: str, ctx: Context, traj: pd.DataFra
         "lambda": ("jitter", "Action-loss grid: success, action jitter and the object's smoothness per λ (td3_caher, "
                              "2000 demos, ratio 1:1)", "Figures 14-15 (effect of the action loss λ), as numbers"),
     }[experiment]
-    shown_df = pd.DataFrame(shown_rows)
-    if shown_rows:
-        shown_df = shown_df[[header, *(k for tq in cols for k in order[tq])]]
+    shown_df = pd.DataFrame(shown_rows, columns=[header, *(k for tq in cols for k in order[tq])])
     t = Table(meta[0], meta[1], meta[2], pd.DataFrame(num_rows), shown_df.fillna("–"))
     t.notes = [quantities_note(cfg, ns), floor_note(ctx, {tq[0]: groups[tq] for tq in cols}, "per row")]
     if experiment != "lambda":
