@@ -34,6 +34,13 @@ def _num(x) -> bool:
 def validate(cfg: Config) -> None:
     """Raise ``ValueError`` (one line naming the fix) for the first value the method cannot run with."""
     parse_ratio(cfg.demos.ratio)  # its own one-line message: "demos.ratio='a:b' is not of the form ..."
+    if cfg.seed < 0:  # numpy's seeding would refuse it only after the demo sets are built
+        raise ValueError(f"seed={cfg.seed} is negative: use a whole number >= 0, e.g. seed=0")
+    for key, v, low, eg in (("train.n_envs", cfg.train.n_envs, 1, 2), ("agent.batch_size", cfg.agent.batch_size, 1, 256),
+                            ("replay.capacity", cfg.replay.capacity, 1, 100000),
+                            ("train.updates_per_cycle", cfg.train.updates_per_cycle, 0, 40)):
+        if v < low:
+            raise ValueError(f"{key}={v} must be at least {low}: e.g. {key}={eg}")
     if cfg.demos.count < 0:
         raise ValueError(f"demos.count={cfg.demos.count} is negative: use demos.count=0 for no demos "
                          "or a positive number of demonstrations (e.g. demos.count=2000)")
@@ -150,3 +157,65 @@ def check_resume(saved, cfg, overrides: list[str], run_dir: str | Path, resumabl
         if not same:
             raise ValueError(f"resume={run_dir}: {key}={_show(new)} conflicts with the run's saved {key}={_show(old)}: "
                              f"drop the override or start a new run (resume may change only {', '.join(resumable)})")
+
+
+# -- one line for bad command-line input ------------------------------------------------------------------
+def did_you_mean(word: str, choices, n: int = 1) -> str:
+    """`` (did you mean X?)`` for the closest of ``choices`` to a mistyped ``word`` (difflib), else ``""``."""
+    import difflib
+
+    close = difflib.get_close_matches(str(word), [str(c) for c in choices], n=n, cutoff=0.6)
+    return f" (did you mean {' or '.join(close)}?)" if close else ""
+
+
+def schema_keys() -> list[str]:
+    """Every dotted key of the config schema (``train.epochs``, ``seed``...), for a mistyped key's suggestion."""
+    import dataclasses
+
+    out: list[str] = []
+
+    def walk(cls, prefix: str) -> None:
+        for f in dataclasses.fields(cls):
+            key = f"{prefix}{f.name}"
+            sub = f.default_factory() if f.default_factory is not dataclasses.MISSING else f.default
+            if dataclasses.is_dataclass(sub):
+                walk(type(sub), key + ".")
+            else:
+                out.append(key)
+
+    walk(Config, "")
+    return out
+
+
+def one_line(text: str) -> str:
+    """A multi-line message (Hydra's, OmegaConf's) as one line: its lines joined by ``; ``, blank ones dropped."""
+    return "; ".join(line.strip() for line in str(text).splitlines() if line.strip())
+
+
+def compose_error(e: BaseException) -> str:
+    """Hydra's refusal of a command line (an unknown preset, key or value) as one line that names the override,
+    what is wrong and the fix, with "did you mean" where a close name exists."""
+    import re
+
+    msg, cause = str(e), e.__cause__
+    missing = re.search(r"Could not find '([^'/]+)/([^']+)'", msg)
+    if missing:  # an unknown preset of a group (algo=, task=): the options Hydra lists
+        group, name = missing.groups()
+        block = msg.split(f"Available options in '{group}':", 1)
+        options = re.findall(r"^\t(\S+)$", block[1].split("Config search path", 1)[0], re.M) if len(block) == 2 else []
+        return (f"{group}={name}: no such {group}{did_you_mean(name, options)}"
+                + (f"; use one of {', '.join(options)}" if options else ""))
+    key = re.search(r"Could not override '([^']+)'", msg)
+    if key:  # a key the schema does not have
+        k = key.group(1)
+        given = re.search(r"use \+(\S+)", msg)
+        return (f"{given.group(1) if given else k}: no such config key{did_you_mean(k, schema_keys())}; "
+                f"caher-train --help lists the groups, caher-train --cfg job every key")
+    merging = re.search(r"Error merging override (\S+)", msg)
+    if merging and cause is not None:  # a value of the wrong type, or outside an enum
+        first = str(cause).splitlines()[0].strip()
+        allowed = re.search(r"expected one of \[([^\]]*)\]", first)
+        value = merging.group(1).partition("=")[2]
+        hint = did_you_mean(value, [a.strip() for a in allowed.group(1).split(",")]) if allowed else ""
+        return f"{merging.group(1)}: {first[:1].lower()}{first[1:]}{hint}"
+    return one_line(msg if cause is None else f"{msg}: {cause}")

@@ -131,18 +131,59 @@ def app(cfg: DictConfig) -> float:
     return float(metrics.get("eval/success_rate", 0.0))
 
 
-def compose(overrides: list[str] | tuple[str, ...] = ()) -> Config:
-    """The typed config ``caher-train`` would build from these overrides (no run dir, no Hydra job)."""
+def compose_dict(overrides: list[str] | tuple[str, ...] = ()) -> DictConfig:
+    """The composed config of these overrides, before it is typed (no run dir, no Hydra job)."""
     from hydra import compose as hydra_compose, initialize_config_module
 
     register()
     with initialize_config_module(config_module="experiments.conf", version_base="1.3"):
-        cfg = hydra_compose(config_name="config", overrides=list(overrides))
-    return OmegaConf.to_object(cfg)
+        return hydra_compose(config_name="config", overrides=list(overrides))
+
+
+def compose(overrides: list[str] | tuple[str, ...] = ()) -> Config:
+    """The typed config ``caher-train`` would build from these overrides (no run dir, no Hydra job)."""
+    return OmegaConf.to_object(compose_dict(overrides))
+
+
+def precheck(argv: list[str]) -> None:
+    """The command line checked before Hydra makes the run dir, so that a refused run writes nothing: composed
+    (an unknown preset, key or value: one line with "did you mean"), then the checks ``app`` makes before it
+    trains (values, hardware, a resume's overrides, a missing demos.path, the MLflow store). Raises
+    ``ValueError`` or ``FileNotFoundError`` in one line. Hydra's own flags (``--help``, ``--cfg``, ``-m``...)
+    are left to Hydra."""
+    from hydra.errors import HydraException
+    from omegaconf.errors import OmegaConfBaseException
+
+    from caher.demos.minari_io import names_minari
+    from caher.validate import check_hardware, check_tracking, compose_error, validate
+
+    if any(a.startswith("-") for a in argv):
+        return
+    try:
+        cfg = compose_dict(argv)
+        if cfg.resume:
+            config = resolve(cfg, [a for a in argv if not a.lstrip("+~").startswith("hydra")])[0]
+        else:
+            config = OmegaConf.to_object(cfg)
+    except (HydraException, OmegaConfBaseException) as e:
+        raise ValueError(compose_error(e)) from None
+    validate(config)
+    check_hardware(config)
+    path = config.demos.path
+    if path and not cfg.resume and not Path(path).exists() and not names_minari(path):
+        raise FileNotFoundError(f"demos.path={path} does not exist: build it with `caher-demos ... out={path}` "
+                                "or drop demos.path to use a standard set")
+    if config.mlflow.enabled:
+        check_tracking(config.mlflow.tracking_uri)
 
 
 def main() -> None:
     register()
+    try:
+        precheck(sys.argv[1:])
+    except (FileNotFoundError, ValueError) as e:
+        print(f"caher-train: error: {e}", file=sys.stderr)
+        sys.exit(2)
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     app()
 

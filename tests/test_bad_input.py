@@ -45,6 +45,11 @@ BAD = [
     ("replay.relabel_prob=-0.1", "replay.relabel_prob=-0.1 is outside [0, 1]"),
     ("agent.policy_delay=0", "agent.policy_delay=0 must be at least 1"),
     ("agent.learner=ppo", "impl=core does not run agent.learner=ppo"),
+    ("seed=-1", "seed=-1 is negative"),  # numpy refused it only after the demo sets were built
+    ("train.n_envs=0", "train.n_envs=0 must be at least 1"),
+    ("agent.batch_size=0", "agent.batch_size=0 must be at least 1"),
+    ("replay.capacity=0", "replay.capacity=0 must be at least 1"),
+    ("train.updates_per_cycle=-1", "train.updates_per_cycle=-1 must be at least 0"),
 ]
 
 
@@ -211,9 +216,24 @@ def test_caher_train_prints_a_refusal_as_one_line_with_exit_2_and_writes_nothing
     assert not (tmp_path / "mlruns.db").exists() and not (tmp_path / "run" / CHECKPOINT_FILE).exists()
 
 
-def test_caher_train_leaves_a_typo_in_a_key_to_hydra_exit_1(tmp_path, run_python):
-    p = run_python("-m", "experiments.train", *BASE, "train.epoch=3", f"hydra.run.dir={tmp_path}/run",
-                   f"mlflow.tracking_uri=sqlite:///{tmp_path}/mlruns.db", cwd=tmp_path, timeout=300)
-    assert p.returncode == 1, p.stderr[-2000:]
-    assert "Could not override 'train.epoch'" in p.stderr and "Traceback" not in p.stderr, p.stderr[-2000:]
-    assert not (tmp_path / "mlruns.db").exists()
+@pytest.mark.fast  # exits at compose: start-up only
+@pytest.mark.parametrize("bad, fix", [
+    ("seed=-1", "seed=0"),  # refused before the 2000-demo set is built (minutes)
+    ("algo=td3_caer", "did you mean td3_caher?"),
+    ("task=pushh", "did you mean push?"),
+    ("train.epoch=3", "did you mean train.epochs?"),  # a typo'd key
+    ("seeed=3", "did you mean seed?"),
+    ("device=gpu", "expected one of [auto, cpu, cuda]"),
+    ("demos.path=/nonexistent/d.npz", "caher-demos"),
+    ("mlflow.tracking_uri=sqlite:////nonexistent/m.db", "fix mlflow.tracking_uri"),
+])
+def test_caher_train_refuses_bad_input_before_the_run_dir_in_one_line(tmp_path, run_python, bad, fix):
+    """Checked before Hydra makes the run dir: one line naming the override and the fix, exit 2; no run dir
+    (Hydra's default, runs/<algo>-<task>-s<seed>/<time> in the working folder), no demo set, no MLflow store."""
+    t0 = time.monotonic()
+    p = run_python("-m", "experiments.train", bad, f"demos.data_dir={tmp_path}/data", cwd=tmp_path, timeout=300)
+    lines = [x for x in p.stderr.splitlines() if x.strip()]
+    assert p.returncode == 2 and len(lines) == 1, p.stderr[-2000:]
+    assert lines[0].startswith("caher-train: error: ") and bad.split("=")[0] in lines[0] and fix in lines[0], lines
+    assert list(tmp_path.iterdir()) == [], list(tmp_path.iterdir())  # no runs/, outputs/, data/ or mlruns.db
+    assert time.monotonic() - t0 < 120
