@@ -152,3 +152,21 @@ def test_process_workers_return_inline_arrays_in_seed_order():
     finally:
         workers.close()
     assert len(procs) == 2 and not any(p.is_alive() for p in procs)
+
+
+@pytest.mark.fast
+def test_making_an_env_prints_nothing_but_other_notices_and_warnings_stay(run_python):
+    """gymnasium-robotics' start-up notice about the Adroit envs (unused here) is dropped where caher is imported;
+    a warning raised after it still shows, and another notice of the table stays."""
+    code = ("import warnings, caher.envs as e; e.make_env('FetchReach-v4').close(); "
+            "warnings.warn('still shown')")
+    p = run_python("-c", code, timeout=300, check=True)
+    assert [x for x in p.stderr.splitlines() if x.strip() and "warnings.warn" not in x] == \
+        ["<string>:1: UserWarning: still shown"], p.stderr
+    import caher
+    from farama_notifications import notifications
+
+    table = notifications.setdefault("gymnasium_robotics", {})
+    table.update({"0.0.1": "AdroitHandDoor-v1 rewards changed ...", "0.0.2": "another notice"})
+    caher._drop_adroit_notice()
+    assert "0.0.1" not in table and table.pop("0.0.2") == "another notice"
