@@ -21,7 +21,7 @@ rule's answer is integrated over both sides' variance terms (so over ŝe and the
 degrees of freedom) on a grid of equal-probability χ² quantiles.
 
 Yuen's moments at n seeds: g = ⌊0.25 n⌋ trimmed from each end (scipy's ``trim=0.25``), h = n − 2g kept, the
-variance term (n − 1) s_w² / (h (h − 1)) with s_w² the g-winsorized sample variance (Yuen 1974, eq. 2.3).
+variance term (n − 1) s_w² / (h (h − 1)) with s_w² the g-winsorized sample variance (Yuen 1974).
 For a normal the trimmed mean's variance tends to σ_w²(γ) / ((1 − 2γ)² n) with γ = g / n and σ_w²(γ) the
 γ-winsorized variance of N(0, σ²), σ² [(2Φ(c) − 1) − 2cφ(c) + 2γc²], c = z_{1−γ} (Tukey & McLaughlin 1963;
 Wilcox, Introduction to Robust Estimation, ch. 3): ≈ 0.299 σ² at γ = 0.25, a trimmed mean's variance
