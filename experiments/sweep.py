@@ -47,7 +47,7 @@ ROOT = Path(__file__).resolve().parents[1]
 LAUNCHERS = ("local", "slurm", "submitit_local")
 OPTIONS = {"profile": "quick", "defs_dir": None, "jobs": "0", "launcher": "local", "runs_dir": "runs", "data_dir": None,
            "tracking_uri": DEFAULT_TRACKING_URI, "rerun_changed": "false", "dry_run": "false",
-           "slurm_partition": None, "slurm_time_min": "720",
+           "slurm_partition": None, "slurm_time_min": "720", "slurm_signal_delay_s": "300",
            "only": None, "seeds_per_job": None, "device": None, "precision": None,
            "probe": "true", "committed": None}
 DEVICES = ("cpu", "cuda", "auto")
@@ -79,6 +79,10 @@ HELP = {
                              "finished runs count as done: a grid split over machines trains only what they lack"),
     "slurm_partition": ("NAME", "launcher=slurm: the partition (default: the cluster's)"),
     "slurm_time_min": ("720", "launcher=slurm: minutes a job may run before it is requeued from its checkpoint"),
+    "slurm_signal_delay_s": ("300", "launcher=slurm: seconds before the time limit that SLURM signals the job to stop "
+                                    "at a safe point and requeue itself (SLURM may send it up to 60 s earlier); with "
+                                    "slurm_time_min <= 10 submitit counts every such signal, preemptions too, as a "
+                                    "timeout, and requeues a job at most 3 times"),
 }
 
 
@@ -716,14 +720,17 @@ def launch(todo: list[Job], profile_name: str, jobs: int, launcher: str, trackin
     else:
         import submitit
 
-        folder = Path(runs_dir) / profile_name / "_submitit"
+        # A folder of its own for each sweep: submitit names its files by job id, and a cluster's job ids start
+        # again at 1 with a fresh state dir, so a folder reused on a new cluster hands back an old job's result
+        # (seen on the one-node test cluster of tests/cluster).
+        folder = Path(runs_dir) / profile_name / "_submitit" / f"{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}"
         if launcher == "slurm":
             ex = submitit.AutoExecutor(folder=folder, cluster="slurm")
             s = slurm or {}
-            # slurm_signal_delay_s: the preemption/timeout signal comes early enough for a cycle to end
+            # signal_delay_s: the preemption/timeout signal comes early enough for a cycle to end
             ex.update_parameters(timeout_min=int(s.get("time_min", 720)), cpus_per_task=threads,
                                  slurm_partition=s.get("partition"), slurm_array_parallelism=jobs,
-                                 slurm_signal_delay_s=300)
+                                 slurm_signal_delay_s=int(s.get("signal_delay_s", 300)))
         else:
             ex = submitit.AutoExecutor(folder=folder, cluster="local")
             ex.update_parameters(timeout_min=60)
@@ -743,6 +750,20 @@ def launch(todo: list[Job], profile_name: str, jobs: int, launcher: str, trackin
             record(job, res)
     bar.close()
     return results
+
+
+def slurm_settings(o: dict[str, str | None]) -> dict:
+    """The SLURM job settings of the options, checked before anything starts: the partition, the time limit
+    in minutes and the seconds before it that SLURM sends the stop-and-requeue signal (sbatch --signal)."""
+    try:
+        time_min, delay = int(o["slurm_time_min"]), int(o["slurm_signal_delay_s"])
+    except ValueError:
+        raise SweepError(f"slurm_time_min={o['slurm_time_min']}, slurm_signal_delay_s={o['slurm_signal_delay_s']}: "
+                         "use whole numbers, e.g. slurm_time_min=720 slurm_signal_delay_s=300") from None
+    if time_min < 1 or not 0 <= delay < time_min * 60:
+        raise SweepError(f"slurm_time_min={time_min}, slurm_signal_delay_s={delay}: the time limit is at least 1 "
+                         "minute and the signal comes before it (0 <= slurm_signal_delay_s < 60 x slurm_time_min)")
+    return {"partition": o["slurm_partition"], "time_min": time_min, "signal_delay_s": delay, "cpus": 1}
 
 
 def torch_threads(jobs: int) -> int:
@@ -930,6 +951,7 @@ def run_sweep(argv: list[str]) -> list[dict]:
     if jobs < 1:
         raise SweepError(f"jobs={jobs}: use jobs=N with N >= 1 (0 = one per core)")
     absolute_paths(o)
+    slurm = slurm_settings(o)
     data_dir = o["data_dir"]
     rerun_changed, dry_run = flag(o["rerun_changed"]), flag(o["dry_run"])
     runs = plan_runs(experiments, o["profile"], o["runs_dir"], data_dir)
@@ -983,7 +1005,6 @@ def run_sweep(argv: list[str]) -> list[dict]:
         return []
     init_store(o["tracking_uri"], f"caher-{o['profile']}")
     build_demo_sets(sets, workers=os.cpu_count() or 1)
-    slurm = {"partition": o["slurm_partition"], "time_min": o["slurm_time_min"], "cpus": 1}
     t0 = time.time()
     results = launch(todo, o["profile"], jobs, o["launcher"], o["tracking_uri"], o["data_dir"], demo_paths,
                      o["runs_dir"], slurm)

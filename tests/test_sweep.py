@@ -186,7 +186,7 @@ def test_submitit_local_executor_runs_one_grid_point_end_to_end(tmp_path, sweep_
     assert "1 of 1 runs ended well" in p.stdout
     df = store_runs(tmp_path)
     assert len(df) == 1 and df["status"][0] == "FINISHED" and df["tags.caher.cell"][0].startswith("ddpg/reach/none/n0/r-/l")
-    assert list((tmp_path / "runs/tiny/_submitit").glob("*_result.pkl"))
+    assert list((tmp_path / "runs/tiny/_submitit").glob("*/*_result.pkl"))  # a folder of this sweep's own
 
 
 def test_cells_shared_by_table1_and_table2_are_planned_once(tmp_path, capsys):
