@@ -245,7 +245,7 @@ def build(df: pd.DataFrame, info: dict, out: Path, cfg: StatsConfig, trajectorie
     entries += _lambda_figures(lam_rows, per_run, traj, gj["jitter"], ctx, out, profile, traj_missing, formats)
 
     # ---- the paper's claims
-    verdicts = (claims_lib.table_claims(ctx, g1, g2) + claims_lib.count_claims(ctx, grid_groups["demos"])
+    verdicts = (claims_lib.table_claims(ctx, g1, g2, demo_rates(df)) + claims_lib.count_claims(ctx, grid_groups["demos"])
                 + claims_lib.ratio_claims(ctx, grid_groups["ratio"]) + claims_lib.lambda_claims(ctx, gj, per_run, traj_missing))
     md = claims_lib.markdown(verdicts, cfg)
     (out / "claims.md").write_text(md)
@@ -254,6 +254,14 @@ def build(df: pd.DataFrame, info: dict, out: Path, cfg: StatsConfig, trajectorie
                                                               "Figures 6-15", [out / "claims.md", out / "claims.csv"],
                             markdown=md, html=claims_lib.html(verdicts, cfg, _html)))
     return Report(out, entries, provenance(df, info, ctx, floor_path), notes)
+
+
+def demo_rates(df: pd.DataFrame) -> dict:
+    """{(task, quality): success rate of the runs' demo set} from the tidy table's ``demo_success_rate``."""
+    if "demo_success_rate" not in df:
+        return {}
+    d = df[df["demo_success_rate"].notna() & (df["demo_count"] == 2000)]
+    return {(t, q): float(g.median()) for (t, q), g in d.groupby(["task", "demo_quality"])["demo_success_rate"]}
 
 
 def _curve_files(fig, lines, rate, ctx: tables.Context, out: Path, formats) -> list[Path]:

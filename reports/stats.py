@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass
+from enum import Enum
 
 import numpy as np
 import pandas as pd
@@ -218,6 +219,13 @@ def best_smoothed(c: Curves) -> float:
     return float(c.smooth.mean(axis=0).max())
 
 
+def still_rising(c: Curves) -> bool:
+    """The seed-mean smoothed curve peaks at its last epoch: its best is a lower bound of the level the runs
+    would reach, not a plateau."""
+    m = c.smooth.mean(axis=0)
+    return len(m) > 1 and bool(m[-1] >= m.max())
+
+
 # ---- across seeds ------------------------------------------------------------------------------------------
 
 def aggregate_name(n: int, cfg: StatsConfig) -> str:
@@ -263,29 +271,112 @@ def interval(x, cfg: StatsConfig) -> tuple[float, float, float]:
     return p, float(lo), float(hi)
 
 
+def _spread(a: np.ndarray, trim: float) -> np.ndarray:
+    """(leading axes) True where the trimmed test has a spread to divide by: the winsorized values (the order
+    statistics g+1 .. n-g, each end replaced by its neighbour, Yuen 1974) are not all equal."""
+    n = a.shape[-1]
+    g = int(np.floor(trim * n))
+    s = np.sort(a, axis=-1)
+    return s[..., n - g - 1] > s[..., g]
+
+
+def _tests(x: np.ndarray, y: np.ndarray, trim: float, alternative: str = "two-sided"):
+    """The two-sample test behind every interval and p-value, per comparison (the last axis the seeds):
+    Yuen's trimmed t (``trim`` > 0, Welch's t at 0); Welch's t on the raw values where a side's winsorized values
+    are all equal but some raw value differs (ties at the ceiling: a trimmed test would count that side's spread
+    as none, and with both sides so collapse its interval to a point, though the groups overlap); 'none' where
+    neither side's values vary at all. Returns (result or None per comparison as arrays, method used: 'yuen' | 'welch' |
+    'none')."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        yuen = stats.ttest_ind(x, y, axis=-1, equal_var=False, trim=trim, alternative=alternative)
+        raw = stats.ttest_ind(x, y, axis=-1, equal_var=False, alternative=alternative)
+    with np.errstate(invalid="ignore"):
+        sx, sy = _spread(x, trim), _spread(y, trim)
+        vx, vy = np.ptp(x, axis=-1) > 0, np.ptp(y, axis=-1) > 0
+    finite = np.isfinite(x).all(axis=-1) & np.isfinite(y).all(axis=-1)
+    # a side whose trimmed values tie while its raw values differ would have its spread counted as none: Welch
+    # on the raw values there, where they are finite (an infinite value, a censored crossing, has no mean)
+    tied = (~sx & vx) | (~sy & vy)
+    method = np.where(tied & finite, "welch", np.where(sx | sy, "yuen", "none"))
+    return yuen, raw, method
+
+
 def difference(x, y, cfg: StatsConfig):
     """(point, lo, hi) of aggregate(x) - aggregate(y), the two groups' seeds independent (the last axis; leading
     axes are separate comparisons): Welch's t interval of the difference of means below ``iqm_from`` seeds a
-    side, Yuen's (Welch's on 25 %-trimmed means, scipy's ``trim=0.25``) from it up. NaN interval when a side
-    has one seed; the point itself when neither side varies (two bit-identical groups, e.g. two policies that
-    never move the object)."""
+    side, Yuen's (Welch's on 25 %-trimmed means, scipy's ``trim=0.25``) from it up. Where a side's winsorized
+    values are all equal (ties, e.g. best success at the ceiling) but its raw values are not, Welch's interval on
+    the raw values; only where neither side varies at all is the interval the point. Infinite values (a
+    crossing before the first reading at -inf, one after the last at +inf) are allowed where the trimming
+    removes them: Yuen's statistic depends on the order statistics g+1 .. n-g only, so up to g = ⌊n/4⌋ such
+    seeds a side give the same interval as their true values would; more give an infinite end. NaN interval
+    when a side has one seed."""
     x, y = np.asarray(x, float), np.asarray(y, float)
     both = min(x.shape[-1], y.shape[-1])
     trim = _trim(both, cfg)
     if both == 0:
         nan = float("nan")
         return nan, nan, nan
-    point = stats.trim_mean(x, trim, axis=-1) - stats.trim_mean(y, trim, axis=-1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        point = stats.trim_mean(x, trim, axis=-1) - stats.trim_mean(y, trim, axis=-1)
     if both < 2:
         nan = np.full(np.shape(point), np.nan)
         return _out(point), _out(nan), _out(nan)
+    yuen, raw, method = _tests(x, y, trim)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        ci = stats.ttest_ind(x, y, axis=-1, equal_var=False, trim=trim).confidence_interval(cfg.ci)
-    lo, hi = np.asarray(ci.low, float), np.asarray(ci.high, float)
-    # no spread on either side (or none left after trimming): the interval is the point
-    flat = (np.ptp(x, axis=-1) == 0) & (np.ptp(y, axis=-1) == 0) | ~(np.isfinite(lo) & np.isfinite(hi))
-    return _out(point), _out(np.where(flat, point, lo)), _out(np.where(flat, point, hi))
+        ci_y, ci_r = yuen.confidence_interval(cfg.ci), raw.confidence_interval(cfg.ci)
+    lo = np.where(method == "yuen", ci_y.low, np.where(method == "welch", ci_r.low, point))
+    hi = np.where(method == "yuen", ci_y.high, np.where(method == "welch", ci_r.high, point))
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    # an infinite value the trimming leaves: the end it pushes is open, the other one unknown (NaN)
+    x_neg, x_pos = np.isneginf(x).any(axis=-1), np.isposinf(x).any(axis=-1)
+    y_neg, y_pos = np.isneginf(y).any(axis=-1), np.isposinf(y).any(axis=-1)
+    lo = np.where(np.isfinite(lo), lo, np.where(x_neg | y_pos, -np.inf, np.where(x_pos | y_neg, np.nan, lo)))
+    hi = np.where(np.isfinite(hi), hi, np.where(x_pos | y_neg, np.inf, np.where(x_neg | y_pos, np.nan, hi)))
+    return _out(point), _out(lo), _out(hi)
+
+
+def p_beyond(x, y, shift: float, side: str, cfg: StatsConfig) -> float:
+    """One-sided p-value, by the same test as :func:`difference`, that aggregate(x) - aggregate(y) lies beyond
+    ``shift``: ``side`` "below" (H0: d ≥ shift) or "above" (H0: d ≤ shift). A 95 % interval's end lies beyond
+    ``shift`` exactly when this is below 0.025, so multiple parts can be corrected (Holm) on it. 1 where it cannot
+    be computed (one seed a side, an infinite value the trimming leaves)."""
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    n = min(x.shape[-1], y.shape[-1])
+    if n < 2:
+        return 1.0
+    alt = "less" if side == "below" else "greater"
+    trim = _trim(n, cfg)
+    yuen, raw, method = _tests(x - shift, y, trim, alt)
+    if method == "none":  # neither side varies: the difference is known exactly
+        d = float(np.mean(x) - shift - np.mean(y))
+        return 0.0 if (d < 0 if side == "below" else d > 0) else 1.0
+    p = float((yuen if method == "yuen" else raw).pvalue)
+    return p if np.isfinite(p) else 1.0
+
+
+def one_sample(d, cfg: StatsConfig) -> tuple[float, float, float]:
+    """(aggregate, lo, hi) of paired differences ``d`` (one per seed): the t interval of the mean below
+    ``iqm_from`` seeds, the Tukey-McLaughlin trimmed interval from it up, the t interval of the raw values where
+    the trimmed values are all equal but the raw ones are not; a point only where every difference is the same."""
+    d = np.asarray(d, float)
+    p = aggregate(d, cfg)
+    if len(d) < 2:
+        return p, float("nan"), float("nan")
+    if np.ptp(d) == 0:
+        return p, p, p
+    trim = _trim(len(d), cfg)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        if trim > 0 and _spread(d, trim):
+            lo, hi = stats.mstats.trimmed_mean_ci(d, limits=(trim, trim), alpha=1 - cfg.ci)
+        else:
+            ci = stats.ttest_1samp(d, 0.0).confidence_interval(cfg.ci)
+            lo, hi = ci.low, ci.high
+    return p, float(lo), float(hi)
 
 
 def read_log_ratio(a_to, a_before, b_to, b_before, cfg: StatsConfig) -> tuple[float, float, float]:
@@ -294,17 +385,29 @@ def read_log_ratio(a_to, a_before, b_to, b_before, cfg: StatsConfig) -> tuple[fl
     interval widened by that resolution, from the lower bound of :func:`difference` with a's seeds at the
     start of their spans and b's at the end to its upper bound with a's at the end and b's at the start. So
     two groups whose seeds all read the same two values, 15 k against 20 k, get an interval as wide as the
-    readings allow, not a point. Unbounded (-inf / +inf) on a side whose seed may have crossed before the
-    first evaluation (``before`` 0). A seed that never reached the threshold (``to`` NaN) crossed, if ever,
-    after ``before`` (its last reading, :func:`crossing`): its span is (before, ∞), so it still bounds one end
-    (a group short of the threshold is slower than one that reached it early), the other end is unbounded,
-    and the point is NaN."""
-    a_to, a_before, b_to, b_before = (np.asarray(v, float) for v in (a_to, a_before, b_to, b_before))
-    a_short, b_short = np.isnan(a_to).any(), np.isnan(b_to).any()
-    point = np.nan if a_short or b_short else difference(np.log(a_to), np.log(b_to), cfg)[0]
-    lo = -np.inf if (a_before <= 0).any() or b_short else difference(np.log(a_before), np.log(b_to), cfg)[1]
-    hi = np.inf if (b_before <= 0).any() or a_short else difference(np.log(a_to), np.log(b_before), cfg)[2]
+    readings allow, not a point. A seed that may have crossed before the first reading (``before`` 0) sits at
+    log 0 = -inf, one that never reached the threshold (``to`` NaN) crossed, if ever, after ``before`` (its last
+    reading, :func:`crossing`) and sits at +inf: from 5 seeds a side the trimmed test removes up to ⌊n/4⌋ of them
+    a side exactly (their order is known), so more seeds never leave a bound less reachable; where they are not
+    trimmed away the end they reach is unbounded (and the point NaN)."""
+    a_to, a_before, b_to, b_before = (np.where(np.isnan(np.asarray(v, float)), np.inf, np.asarray(v, float))
+                                      for v in (a_to, a_before, b_to, b_before))
+    with np.errstate(divide="ignore"):
+        la_to, la_b, lb_to, lb_b = (np.log(v) for v in (a_to, a_before, b_to, b_before))
+    point = difference(la_to, lb_to, cfg)[0]
+    lo = difference(la_b, lb_to, cfg)[1]
+    hi = difference(la_to, lb_b, cfg)[2]
+    point = point if np.isfinite(point) else np.nan
     return float(point), float(lo), float(hi)
+
+
+def log_ratio_p(a_to, a_before, b_to, b_before, shift: float, side: str, cfg: StatsConfig) -> float:
+    """:func:`p_beyond` for :func:`read_log_ratio`'s ends: "below" from (a to, b before), the pairing of its
+    upper end; "above" from (a before, b to), that of its lower end."""
+    v = [np.where(np.isnan(np.asarray(s, float)), np.inf, np.asarray(s, float)) for s in (a_to, a_before, b_to, b_before)]
+    with np.errstate(divide="ignore"):
+        la_to, la_b, lb_to, lb_b = (np.log(s) for s in v)
+    return p_beyond(la_to, lb_b, shift, side, cfg) if side == "below" else p_beyond(la_b, lb_to, shift, side, cfg)
 
 
 def _out(a):
@@ -326,23 +429,22 @@ def seed_band(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 # ---- verdicts ----------------------------------------------------------------------------------------------
 
-YES, NO, UNSURE = "yes", "no", "cannot tell"
-AT_CHANCE = "at chance in this budget"
+class Answer(str, Enum):
+    """What a comparison or a claim says: a value, rendered to text only at the end (reports.claims)."""
+
+    YES = "yes"
+    NO = "no"
+    UNSURE = "cannot tell"
+    TOO_FEW = "too few seeds"  # below StatsConfig.verdict_seeds a side
+    NOT_REACHED = "not reached"  # a speed whose seeds fell short of the threshold, and the readings settle nothing
+    NO_RUNS = "no runs"
+    NO_TABLE = "no trajectory table"
 
 
-def too_few(n: int) -> str:
-    return f"too few seeds (n = {n})"
+YES, NO, UNSURE = Answer.YES, Answer.NO, Answer.UNSURE
 
 
-def no_runs(command: str) -> str:
-    return f"no runs: `{command}`"
-
-
-def not_reached(threshold: float) -> str:
-    return f"success {threshold:g} not reached in this budget"
-
-
-def read_interval(lo: float, hi: float, threshold: float, kind: str) -> str:
+def read_interval(lo: float, hi: float, threshold: float, kind: str) -> Answer:
     """A difference's interval against a threshold. ``greater``: yes when all of it lies above ``threshold``,
     no when all of it lies below. ``within``: yes when all of it lies inside (-threshold, threshold), no when
     all of it lies outside on one side. Otherwise it cannot tell."""
@@ -353,9 +455,21 @@ def read_interval(lo: float, hi: float, threshold: float, kind: str) -> str:
     raise ValueError(f"kind={kind!r}: greater or within")
 
 
-def judge(lo: float, hi: float, threshold: float, kind: str, n_a: int, n_b: int, cfg: StatsConfig) -> str:
+def judge(lo: float, hi: float, threshold: float, kind: str, n_a: int, n_b: int, cfg: StatsConfig) -> Answer:
     """yes / no / cannot tell from the interval, once both sides have ``verdict_seeds`` seeds; else too few."""
     n = min(n_a, n_b)
     if n < cfg.verdict_seeds or np.isnan(lo) or np.isnan(hi):  # an infinite end is an open interval, still read
-        return too_few(n)
+        return Answer.TOO_FEW
     return read_interval(lo, hi, threshold, kind)
+
+
+def holm(p: list[float], alpha: float) -> list[bool]:
+    """Holm's step-down rejections of ``p`` at family-wise level ``alpha`` (Holm 1979): the k-th smallest p is
+    compared with alpha / (m - k + 1), stopping at the first that fails."""
+    order = sorted(range(len(p)), key=lambda i: p[i])
+    out = [False] * len(p)
+    for k, i in enumerate(order):
+        if not p[i] < alpha / (len(p) - k):
+            break
+        out[i] = True
+    return out

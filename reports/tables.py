@@ -14,7 +14,7 @@ import pandas as pd
 from . import floor as floor_lib
 from . import paper
 from .paper import LABEL, MAKE_TARGET, TASK_LABEL, TASKS
-from .stats import (Curves, StatsConfig, aggregate, aggregate_name, best_smoothed, curves, difference, final,
+from .stats import (Curves, StatsConfig, aggregate, aggregate_name, best_smoothed, still_rising, curves, difference, final, one_sample,
                     per_seed, seed_range)
 
 # ---- selecting a grid's runs from the tidy table ---------------------------------------------------------
@@ -71,11 +71,17 @@ def grouped(rows: pd.DataFrame, by: str, cfg: StatsConfig, key=None, value: str 
 
 # ---- the chance floor ----------------------------------------------------------------------------------------
 
+# "At chance": the paired interval of final success minus the floor's inside ±AT_CHANCE_MARGIN (a success rate
+# of 20 eval episodes moves in steps of 0.05)
+AT_CHANCE_MARGIN = 0.05
+
+
 @dataclass
 class Chance:
-    """A group against the chance floor: its final success minus the floor's on the same eval episodes."""
+    """A group against the chance floor: each seed's final success minus the floor's on that seed's own eval
+    episodes (paired: the floor is played on the trainer's eval seeds, reports.floor)."""
 
-    state: str  # "above chance" | "at chance" | "unknown" (one seed) | "no floor"
+    state: str  # "above chance" | "at chance" | "not shown above chance" | "unknown" (one seed) | "no floor"
     diff: float = float("nan")
     lo: float = float("nan")
     hi: float = float("nan")
@@ -85,6 +91,14 @@ class Chance:
     @property
     def at(self) -> bool:
         return self.state == "at chance"
+
+    @property
+    def above(self) -> bool:
+        return self.state == "above chance"
+
+    @property
+    def known(self) -> bool:
+        return self.state in ("above chance", "at chance", "not shown above chance")
 
 
 @dataclass
@@ -104,14 +118,16 @@ class Context:
         return floor_lib.per_epoch(self.floor, task, c.eval_episodes, c.seeds, c.epochs)
 
     def chance(self, c: Curves, task: str) -> Chance:
-        """At chance when the interval of (final success - the floor's final success), over the same seeds and
-        epochs, does not lie wholly above 0 (reports.stats.difference; one seed: unknown)."""
+        """Each seed's final success minus the floor's final success on the same seed's eval episodes, paired
+        (reports.stats.one_sample): above chance when the interval lies wholly above 0, at chance when it lies
+        inside ±AT_CHANCE_MARGIN, else not shown above chance (one seed: unknown)."""
         raw, source = self.floor_raw(c, task)
         if raw is None:
             return Chance("no floor")
         f = final(raw, self.cfg.final_window)
-        d, lo, hi = difference(final(c.raw, self.cfg.final_window), f, self.cfg)
-        state = "unknown" if not np.isfinite(lo) else "above chance" if lo > 0 else "at chance"
+        d, lo, hi = one_sample(final(c.raw, self.cfg.final_window) - f, self.cfg)
+        state = ("unknown" if not np.isfinite(lo) else "above chance" if lo > 0 else
+                 "at chance" if -AT_CHANCE_MARGIN < lo and hi < AT_CHANCE_MARGIN else "not shown above chance")
         return Chance(state, d, lo, hi, aggregate(f, self.cfg), source)
 
 
@@ -131,8 +147,10 @@ def floor_note(ctx: Context, groups: dict[str, dict], what: str) -> str:
                f"all in it)" if "pooled" in s else "none")
         parts.append(f"{TASK_LABEL[task]}: {how}")
     return (f"Chance floor ({what}): the success of the zero action (a policy that does nothing: the goals that "
-            f"start solved), on {'; '.join(parts)}. A method is at chance when the {ctx.cfg.ci:.0%} interval of "
-            f"its final success minus the floor's does not lie wholly above 0; its learning time is then —.")
+            f"start solved), on {'; '.join(parts)}. Each seed's final success minus the floor's on its own eval episodes "
+            f"(paired): above chance when the {ctx.cfg.ci:.0%} interval lies wholly above 0, at chance when it lies "
+            f"inside ±{AT_CHANCE_MARGIN:g}, else not shown above chance; the learning time of a method not above "
+            f"chance is —.")
 
 
 # ---- cells ---------------------------------------------------------------------------------------------------
@@ -171,13 +189,13 @@ def setup(c: Curves) -> str:
 def chance_cell(ch: Chance) -> str:
     if ch.state in ("no floor", "unknown"):
         return {"no floor": "no floor", "unknown": "n/a (1 seed)"}[ch.state]
-    word = "at chance" if ch.at else "above"
+    word = {"above chance": "above", "at chance": "at chance"}.get(ch.state, "not shown above")
     return f"{word}: {_signed(ch.diff)} [{_signed(ch.lo)}, {_signed(ch.hi)}]"
 
 
 def time_cells(q: pd.DataFrame, c: Curves, ch: Chance, cfg: StatsConfig) -> tuple[str, str]:
     """(env steps to threshold, minutes per seed to it and how the runs ran)."""
-    if ch.at:
+    if not ch.above and ch.known:
         return "—", "—"
     steps = q["steps_to"].to_numpy(float)
     if not np.isfinite(steps).all():
@@ -194,16 +212,17 @@ def summary(c: Curves, task: str, ctx: Context) -> dict:
     q = per_seed(c, cfg)
     ch = ctx.chance(c, task)
     out = {"seeds": c.n, "epochs": int(c.epochs[-1]), "eval_episodes": c.eval_episodes,
-           "aggregate": aggregate_name(c.n, cfg), "best_ema": best_smoothed(c)}
+           "aggregate": aggregate_name(c.n, cfg), "best_ema": best_smoothed(c),
+           "best_ema_still_rising": still_rising(c)}
     for k in ("best_raw", "final", "auc"):
         x = q[k].to_numpy(float)
         out[k], (out[f"{k}_min"], out[f"{k}_max"]) = aggregate(x, cfg), seed_range(x)
     steps = q["steps_to"].to_numpy(float)
     reached = np.isfinite(steps)
     out.update({"reached": int(reached.sum()),
-                "steps_to": aggregate(steps, cfg) if reached.all() and not ch.at else np.nan,
-                "epochs_to": aggregate(q["epochs_to"], cfg) if reached.all() and not ch.at else np.nan,
-                "minutes_to": aggregate(q["minutes_to"], cfg) if reached.all() and not ch.at else np.nan,
+                "steps_to": aggregate(steps, cfg) if reached.all() and not (ch.known and not ch.above) else np.nan,
+                "epochs_to": aggregate(q["epochs_to"], cfg) if reached.all() and not (ch.known and not ch.above) else np.nan,
+                "minutes_to": aggregate(q["minutes_to"], cfg) if reached.all() and not (ch.known and not ch.above) else np.nan,
                 "run_setup": setup(c), "chance": ch.state, "chance_diff": ch.diff, "chance_lo": ch.lo,
                 "chance_hi": ch.hi, "floor_final": ch.floor_final, "floor_source": ch.source})
     return out
@@ -264,7 +283,7 @@ def _cell(v) -> str:
         if sep in v and v.endswith(")" if sep == " (" else "]") and (v[0].isdigit() or v[0] in "–+-"):
             a, b = v.split(sep, 1)
             return f"{_esc(a)}<br><small>{_esc(sep.strip() + b)}</small>"
-    if v.startswith(("above: ", "at chance: ")):
+    if v.startswith(("above: ", "at chance: ", "not shown above: ")):
         a, b = v.split(": ", 1)
         return f"{_esc(a)}<br><small>{_esc(b)}</small>"
     return _esc(v)
@@ -282,6 +301,11 @@ def _agg_header(ns, cfg: StatsConfig) -> str:
     return "mean" if names == {"mean"} else "IQM" if names == {"IQM"} else "mean / IQM"
 
 
+def ema_cell(s: dict) -> str:
+    """The best of the seed-mean smoothed curve, marked where that curve peaks at its last epoch."""
+    return _num(s["best_ema"]) + (" (still rising)" if s.get("best_ema_still_rising") else "")
+
+
 def ema_header(cfg: StatsConfig) -> str:
     return "best EMA" + (" (anchored)" if cfg.ema == "anchored" else "")
 
@@ -292,7 +316,8 @@ def ema_note(cfg: StatsConfig) -> str:
             "anchored at the first epoch's value (S'_1 = S_1; eq. 20 gives no start value, and in this form the first "
             "epoch keeps β^(t−1) of the weight)")
     return (f"best EMA (paper-comparable, the paper's \"best performance\"): the maximum over epochs of the seed-mean "
-            f"curve smoothed by eq. 20 with β = {cfg.beta}, {form}.")
+            f"curve smoothed by eq. 20 with β = {cfg.beta}, {form}; \"still rising\" where that curve peaks at its "
+            f"last epoch, so the level the seeds would reach lies above it.")
 
 
 def quantities_note(cfg: StatsConfig, ns) -> str:
@@ -347,7 +372,7 @@ def method_table(df: pd.DataFrame, table: str, ctx: Context) -> tuple[Table, dic
                 q = per_seed(c, cfg)
                 ch = ctx.chance(c, task)
                 steps, minutes = time_cells(q, c, ch, cfg)
-                cells = [_num(s["best_ema"]), agg_cell(q["best_raw"], cfg), agg_cell(q["final"], cfg), chance_cell(ch),
+                cells = [ema_cell(s), agg_cell(q["best_raw"], cfg), agg_cell(q["final"], cfg), chance_cell(ch),
                          steps, minutes, f"{s['seeds']} × {s['epochs']}"]
             else:
                 cells = ["–"] * 6 + ["no runs"]
@@ -414,7 +439,7 @@ def grid_table(df: pd.DataFrame, experiment: str, ctx: Context, traj: pd.DataFra
             ch = ctx.chance(c, t)
             steps, _ = time_cells(qs, c, ch, cfg)
             if experiment != "lambda":
-                shown[f"{T}: {ema_header(cfg)}"] = _num(s["best_ema"])
+                shown[f"{T}: {ema_header(cfg)}"] = ema_cell(s)
                 shown[f"{T}: best raw, {agg} (range)"] = agg_cell(qs["best_raw"], cfg)
             shown[f"{T}: final, {agg} (range)"] = agg_cell(qs["final"], cfg)
             shown[f"{T}: vs chance floor"] = chance_cell(ch)

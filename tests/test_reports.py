@@ -12,7 +12,7 @@ from reports import claims, synthetic, tables, trajectories
 from reports.cli import main
 from reports.gather import normalize
 from reports.paper import FIGURES
-from reports.stats import AT_CHANCE, NO, UNSURE, YES, StatsConfig, curves, ema_bias_corrected
+from reports.stats import NO, UNSURE, YES, Answer, StatsConfig, curves, ema_bias_corrected
 
 CFG = StatsConfig()
 PROFILE = "synthetic"
@@ -133,7 +133,8 @@ def _t1(reach: dict[str, int], seeds=range(5), at_floor=("gail", "ddpg", "ddpg_h
     c = ctx(profile=profile)
     _, g1 = tables.method_table(pd.concat(parts), "table1", c)
     _, g2 = tables.method_table(pd.concat(parts), "table2", c)
-    return {v.statement: v.detail if detail else v.answer for v in claims.table_claims(c, g1, g2)}
+    vs = claims.table_claims(c, g1, g2)
+    return {v.statement: v for v in vs} if detail == "verdict" else {v.statement: v.detail if detail else v.answer for v in vs}
 
 
 @pytest.mark.fast
@@ -150,17 +151,24 @@ def test_table1_claims_flip_with_the_runs_and_say_why_they_cannot_tell():
     # both short, or DDPGfD as late as 30 k, the readings settle nothing
     assert _t1({"ddpgfd": 3, "td3_caher": 7})[same] == NO
     assert "env-steps ratio [2.00, inf]" in _t1({"ddpgfd": 3, "td3_caher": 7}, detail=True)[same]
-    assert _t1({"ddpgfd": 7, "td3_caher": 7})[same] == _t1({"ddpgfd": 6, "td3_caher": 7})[same] == "success 0.5 not reached in this budget"
-    # GAIL and DDPG at the floor: their comparisons say so, not "no"
-    out = _t1({"ddpgfd": 3, "td3_caher": 3})
-    assert out["Push: ours faster than GAIL"] == AT_CHANCE and out["Push: DDPG very poor"] == AT_CHANCE
+    assert _t1({"ddpgfd": 7, "td3_caher": 7})[same] == _t1({"ddpgfd": 6, "td3_caher": 7})[same] == Answer.NOT_REACHED
+    # GAIL and DDPG at the floor: the floor answers "DDPG very poor" (paired, exactly at it), and GAIL's seeds,
+    # short of 0.5 in all 30 k env steps, are read as crossing after their last reading like any other speed
+    out = _t1({"ddpgfd": 3, "td3_caher": 3}, detail="verdict")
+    poor, gail = out["Push: DDPG very poor"], out["Push: ours faster than GAIL"]
+    assert poor.answer is YES and poor.parts[0].quantity == "floor" and poor.parts[0].lo == poor.parts[0].hi == 0.0
+    assert gail.answer is YES and np.exp(gail.parts[0].lo) == pytest.approx(2.0)  # at least 30 k against 15 k
+    assert any("GAIL at chance in 30 k env steps" in n for n in gail.parts[0].notes)
     out = _t1({"ddpgfd": 3, "td3_caher": 3, "gail": 5}, at_floor=("ddpg", "ddpg_her"))
     assert out["Push: ours faster than GAIL"] == YES
     # three seeds a side: too few for a yes or no, and that is not "no runs"
-    assert _t1({"ddpgfd": 3, "td3_caher": 3}, seeds=range(3))[same] == "too few seeds (n = 3)"
+    few = _t1({"ddpgfd": 3, "td3_caher": 3}, seeds=range(3), detail="verdict")[same]
+    assert few.answer is Answer.TOO_FEW and few.n == 3 and few.answer_text() == "too few seeds (n = 3)"
     # no pick-and-place or Table 2 runs at all
-    assert out["Pick-and-place: ours ≈ DDPGfD in speed"] == "no runs: `make reproduce-table1 PROFILE=quick`"
-    assert out["Pick-and-place, low-quality demos: DDPGfD below ours"] == "no runs: `make reproduce-table2 PROFILE=quick`"
+    out = _t1({"ddpgfd": 3, "td3_caher": 3}, detail="verdict")
+    for st, make in (("Pick-and-place: ours ≈ DDPGfD in speed", "reproduce-table1"),
+                     ("Pick-and-place, low-quality demos: DDPGfD below ours", "reproduce-table2")):
+        assert out[st].answer is Answer.NO_RUNS and out[st].parts[0].command == f"make {make} PROFILE=quick"
 
 
 @pytest.mark.fast
@@ -266,7 +274,8 @@ def test_every_figure_table_and_claim_is_written(built, store):
     cl = pd.read_csv(built / "claims.csv")
     assert len(cl) >= 25 and cl["answer"].str.len().gt(0).all()
     assert set(cl["where"]) >= {"Table 1 (Figures 2-3)", "Table 2 (Figures 4-5)", "Figures 14-15 (action loss λ, pick-and-place)"}
-    assert cl["answer"].str.startswith(("too few seeds (n = 2)", "at chance", "success")).all()
+    assert set(cl["verdict"]) <= {"too few seeds", "not reached"}, set(cl["verdict"])
+    assert cl.loc[cl["verdict"] == "too few seeds", "answer"].eq("too few seeds (n = 2)").all()
     assert "The paper's claims" in md and "> In fact, we have achieved almost the same learning speed" in md
     assert (built / "trajectories.csv.gz").exists()
 

@@ -149,9 +149,17 @@ def test_a_speed_read_once_an_evaluation_is_as_uncertain_as_its_readings():
     assert stats.judge(short[1], short[2], 0.0, "greater", 5, 5, CFG) == stats.YES
     back = stats.read_log_ratio(b_to, b_before, [np.nan, np.nan, 45e3, 50e3, 55e3], [60e3, 60e3, 40e3, 45e3, 50e3], CFG)
     assert back[1] == -np.inf and np.exp(back[2]) < 1 / 1.5 and stats.judge(back[1], back[2], 0.0, "greater", 5, 5, CFG) == stats.NO
-    # a seed that may have crossed before the first evaluation leaves that end open, still a verdict
-    d, lo, hi = stats.read_log_ratio(a_to, [0.0, *a_before[1:]], b_to, b_before, CFG)
+    # a seed that may have crossed before the first evaluation (before 0, log -inf): from 5 seeds the trimmed
+    # test trims it, so the end stays finite and is what any crossing below the others' would give; with more
+    # such seeds than the trimming removes that end is open
+    spread_to, spread_before = [10e3, 20e3, 25e3, 25e3, 30e3], [0.0, 15e3, 20e3, 20e3, 25e3]
+    d, lo, hi = stats.read_log_ratio(spread_to, spread_before, b_to, b_before, CFG)
+    tiny = stats.read_log_ratio(spread_to, [1.0, *spread_before[1:]], b_to, b_before, CFG)
+    assert np.isfinite(lo) and lo == pytest.approx(tiny[1]) and hi == pytest.approx(tiny[2])
+    d, lo, hi = stats.read_log_ratio([5e3, 5e3, 20e3, 25e3, 25e3], [0.0, 0.0, 15e3, 20e3, 20e3], b_to, b_before, CFG)
     assert lo == -np.inf and np.isfinite(hi) and stats.judge(lo, hi, 0.0, "greater", 5, 5, CFG) == stats.UNSURE
+    # below 5 seeds (Welch's t, no trimming) such a seed leaves the end open
+    assert stats.read_log_ratio(spread_to[1:4], [0.0, *spread_before[2:4]], b_to[:3], b_before[:3], CFG)[1] == -np.inf
 
 
 def test_ema_forms():
@@ -178,14 +186,105 @@ def test_the_statistics_load_without_torch_or_mlflow(run_python):
 
 
 def test_verdicts_need_five_seeds_a_side_and_say_so():
-    assert stats.judge(0.1, 0.3, 0.0, "greater", 3, 3, CFG) == "too few seeds (n = 3)"
-    assert stats.judge(0.1, 0.3, 0.0, "greater", 5, 4, CFG) == "too few seeds (n = 4)"
+    assert stats.judge(0.1, 0.3, 0.0, "greater", 3, 3, CFG) is stats.Answer.TOO_FEW
+    assert stats.judge(0.1, 0.3, 0.0, "greater", 5, 4, CFG) is stats.Answer.TOO_FEW
     assert stats.judge(0.1, 0.3, 0.0, "greater", 5, 5, CFG) == stats.YES
     assert stats.judge(-0.3, -0.1, 0.0, "greater", 5, 5, CFG) == stats.NO
     assert stats.judge(-0.1, 0.1, 0.0, "greater", 5, 5, CFG) == stats.UNSURE
     assert stats.judge(-0.1, 0.1, 0.2, "within", 5, 5, CFG) == stats.YES
     assert stats.judge(0.25, 0.4, 0.2, "within", 5, 5, CFG) == stats.NO
-    assert stats.no_runs("make x") != stats.too_few(3)
+    # the answers are values; the report renders them (reports.claims.render_answer)
+    from reports.claims import render_answer
+    assert render_answer(stats.Answer.TOO_FEW, 3) == "too few seeds (n = 3)"
+    assert render_answer(stats.Answer.NO_RUNS, command="make x") == "no runs: `make x`"
+
+
+# ---- the rules that broke on ties, the ceiling, first-reading crossings and paired floors ---------------------
+
+@pytest.mark.fast
+def test_an_interval_never_collapses_to_a_point_while_the_values_vary():
+    """Both sides' trimmed values tie (1, 1, 1 against 0.95, 0.95, 0.95) though the groups span the same range:
+    a trimmed test would read +0.05 [+0.05, +0.05]; Welch's on the raw values does not decide."""
+    d, lo, hi = stats.difference([1, 1, 1, 1, .95], [.95, .95, .95, .95, 1], CFG)
+    assert lo < 0 < hi and hi - lo > 0.05
+    assert stats.judge(lo, hi, 0.0, "greater", 5, 5, CFG) is stats.UNSURE
+    # one side tied, the other not: still no narrower than Welch's raw interval
+    x, y = np.array([1, 1, 1, 1, .9]), np.array([.8, .85, .9, .95, 1])
+    ci = sps.ttest_ind(x, y, equal_var=False).confidence_interval(0.95)
+    assert stats.difference(x, y, CFG)[1:] == pytest.approx((ci.low, ci.high))
+    # only groups that do not vary at all keep the point
+    assert stats.difference([1.0] * 5, [0.95] * 5, CFG)[1:] == pytest.approx((0.05, 0.05))
+
+
+@pytest.mark.fast
+def test_one_sided_p_values_agree_with_the_interval():
+    """p_beyond < 0.025 exactly where the 95 % interval's end lies beyond the shift (Holm corrects on it)."""
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        x, y = rng.normal(0.1, 0.1, 5), rng.normal(0.0, 0.1, 5)
+        _, lo, hi = stats.difference(x, y, CFG)
+        for shift in (-0.1, 0.0, 0.05, 0.2):
+            assert (stats.p_beyond(x, y, shift, "above", CFG) < 0.025) == (lo > shift)
+            assert (stats.p_beyond(x, y, shift, "below", CFG) < 0.025) == (hi < shift)
+    assert stats.holm([0.001, 0.03, 0.04], 0.05) == [True, False, False]  # 0.001 < .05/3; 0.03 ≥ .05/2 stops
+    assert stats.holm([0.02, 0.02], 0.025) == [False, False]  # each alone would pass; corrected, neither
+
+
+@pytest.mark.fast
+def test_paired_floor_interval_is_exact_where_every_seed_sits_on_the_floor():
+    assert stats.one_sample([0.0] * 5, CFG) == (0.0, 0.0, 0.0)
+    p, lo, hi = stats.one_sample([0, 0, 0, 0, 0.05], CFG)  # trimmed values tie: the raw t interval
+    assert lo < 0 < hi
+
+
+def best_raw_draws(rng, ceiling, reps, n, epochs=12, episodes=20):
+    """Best raw success of seeds whose true success rises to ``ceiling`` (seed to seed ±0.03) over ``epochs``
+    epochs of ``episodes`` eval episodes: at a ceiling near 1 most seeds read 1.0, so ties and zero spread."""
+    top = np.clip(ceiling + rng.normal(0, 0.03, (reps, n)), 0, 1)
+    rise = np.minimum(1, 2 * np.arange(1, epochs + 1) / epochs)
+    return (rng.binomial(episodes, top[..., None] * rise) / episodes).max(axis=-1)
+
+
+@pytest.mark.parametrize("ceilings", [(0.97, 0.97), (0.95, 0.90), (0.9, 0.9)])
+def test_best_raw_at_the_ceiling_covers_and_says_no_false_yes(ceilings):
+    rng = np.random.default_rng(7)
+    a, b = ceilings
+    big = best_raw_draws(rng, a, 1, 200_000)[0], best_raw_draws(rng, b, 1, 200_000)[0]
+    truth = stats.aggregate(big[0], CFG) - stats.aggregate(big[1], CFG)
+    xs, ys = best_raw_draws(rng, a, 4000, 5), best_raw_draws(rng, b, 4000, 5)
+    _, lo, hi = stats.difference(xs, ys, CFG)
+    assert np.mean((lo - 1e-12 <= truth) & (truth <= hi + 1e-12)) >= 0.93
+    if a == b:  # a true difference of zero: a false "greater" at most 5 %
+        assert np.mean(lo > 0) <= 0.05
+
+
+def censored_speeds(rng, log_mean, reps, n, span, budget, sd=0.3):
+    """Env steps to the threshold of seeds read every ``span`` env steps: (to, before), to NaN past the budget
+    (the seed's before then its last reading), before 0 for a crossing at the first reading."""
+    true = np.exp(log_mean + sd * rng.standard_normal((reps, n)))
+    to = np.ceil(true / span) * span
+    before = to - span
+    short = to > budget
+    return np.where(short, np.nan, to), np.where(short, budget, before)
+
+
+@pytest.mark.parametrize("span", [5e3, 1e3])
+@pytest.mark.parametrize("ratio", [1.0, 1.25])
+def test_censored_speeds_cover_and_alike_says_no_false_yes_at_the_bands_edge(span, ratio):
+    """Speeds read at 5 k and 1 k spans, some seeds crossing at the first reading and some past the budget:
+    the interval of the log ratio covers the true one ≥ 93 %, and at a true ratio on the band's edge (1.25) an
+    "alike" claim says yes at most 5 % of the time."""
+    rng = np.random.default_rng(11 + int(span))
+    reps, log_b, budget = 2000, np.log(span * 1.4), span * 3  # some seeds at the first reading, some past the budget
+    a_to, a_b = censored_speeds(rng, log_b + np.log(ratio), reps, 5, span, budget)
+    b_to, b_b = censored_speeds(rng, log_b, reps, 5, span, budget)
+    lo, hi = np.empty(reps), np.empty(reps)
+    for i in range(reps):
+        _, lo[i], hi[i] = stats.read_log_ratio(a_to[i], a_b[i], b_to[i], b_b[i], CFG)
+    assert np.mean((lo <= np.log(ratio)) & (np.log(ratio) <= hi)) >= 0.93
+    if ratio == 1.25:
+        assert np.mean((lo > -np.log(1.25)) & (hi < np.log(1.25))) <= 0.05
+    assert np.mean(b_b == 0) > 0.05 and np.isnan(a_to).any()  # both censorings happen
 
 
 def test_the_statistics_import_neither_torch_nor_mlflow(run_python):
