@@ -91,7 +91,24 @@ class SweepError(Exception):
 
 
 class SweepStopped(Exception):
-    """A stop signal ended the sweep (its runs resumable): printed as one line, exit code 143."""
+    """A stop signal ended the sweep (its runs resumable): printed as one line, exit code 128 + the signal
+    (130 for Ctrl-C, 143 for SIGTERM)."""
+
+    def __init__(self, message: str, signum: int = signal.SIGTERM):
+        super().__init__(message)
+        self.signum = signum
+
+
+def stop_summary(results: list[dict], signum: int, not_started: int = 0) -> str:
+    """What a stop left, in one line: the runs that finished, those cut off (resumed, or started again where
+    they had no checkpoint yet, by the same command) and those not started; real failures before the stop too."""
+    done = sum(r["rc"] == 0 for r in results)
+    waiting = not_started + sum(r.get("start") is None for r in results)
+    failed = sum(bool(r.get("failed")) for r in results)
+    cut = len(results) + not_started - done - waiting - failed
+    name = signal.Signals(signum).name if signum in signal.Signals._value2member_map_ else f"signal {signum}"
+    return (f"stopped by {name}: {done} finished, {cut} cut off (resume on rerun), {waiting} not started"
+            + (f", {failed} failed before the stop" if failed else "") + "; rerun the same command to resume them")
 
 
 def _folders(kind: str) -> list[Path]:
@@ -107,8 +124,11 @@ def names(kind: str) -> list[str]:
 def yaml_path(kind: str, name: str) -> Path:
     valid = names(kind)
     if name not in valid:
-        extra = ", all" if kind == "experiment" else ""
-        raise SweepError(f"unknown {kind} {name!r}: use one of {', '.join(valid)}{extra}")
+        from caher.validate import did_you_mean
+
+        extra = ["all"] if kind == "experiment" else []
+        raise SweepError(f"unknown {kind} {name!r}: use one of {', '.join(valid + extra)}"
+                         f"{did_you_mean(name, valid + extra)}")
     return next(f / f"{name}.yaml" for f in _folders(kind) if (f / f"{name}.yaml").is_file())
 
 
@@ -394,6 +414,7 @@ class LocalJobs:
     def __init__(self):
         self.procs: set[subprocess.Popen] = set()
         self.stopped = threading.Event()
+        self.stopped_at, self.signum = float("inf"), signal.SIGTERM
         self.lock = threading.Lock()
 
     def execute(self, cmd: list[str], log_path: str) -> dict:
@@ -413,6 +434,8 @@ class LocalJobs:
         return {"start": t0, "end": time.time(), "rc": rc}
 
     def stop(self, signum, frame) -> None:
+        if not self.stopped.is_set():
+            self.stopped_at, self.signum = time.time(), signum
         self.stopped.set()
         for p in list(self.procs):
             if p.poll() is None:
@@ -689,20 +712,25 @@ def launch(todo: list[Job], profile_name: str, jobs: int, launcher: str, trackin
     results = []
     bar = tqdm(total=sum(len(j.runs) for j in todo), unit="run", desc=f"sweep {profile_name}", dynamic_ncols=True)
 
+    local = LocalJobs()
+
+    def stopped(res: dict) -> bool:  # not started, or still running when the stop signal came
+        return local.stopped.is_set() and (res.get("start") is None or res.get("end", 0) >= local.stopped_at)
+
     def record(job: Job, res: dict) -> None:
+        failed = res["rc"] != 0 and not stopped(res)  # a stop's cut-off and unstarted runs are not failures
         for r in job.runs:
-            row = {"key": r.key, "run_dir": str(r.run_dir), "state": r.state, "job": job.name, **res}
+            row = {"key": r.key, "run_dir": str(r.run_dir), "state": r.state, "job": job.name, **res, "failed": failed}
             results.append(row)
             with open(journal, "a") as f:
                 f.write(json.dumps(row) + "\n")
-        if res["rc"] != 0:
+        if failed:
             log = log_dir / _log_name(job)
             lines = [x for x in log.read_text(errors="replace").splitlines() if x.strip()] if log.is_file() else []
             bar.write(f"failed (exit {res['rc']}): {job.name}: {lines[-1][:200] if lines else res.get('error', '')}; log {log}")
         bar.update(len(job.runs))
 
     if launcher == "local":
-        local = LocalJobs()
         main = threading.current_thread() is threading.main_thread()  # only there can a handler be set
         old = {sig: signal.signal(sig, local.stop) for sig in (signal.SIGTERM, signal.SIGINT)} if main else {}
         try:
@@ -715,8 +743,7 @@ def launch(todo: list[Job], profile_name: str, jobs: int, launcher: str, trackin
                 signal.signal(sig, handler)
         if local.stopped.is_set():
             bar.close()
-            raise SweepStopped("stopped by a signal: the runs stopped at a cycle boundary; "
-                               "rerun the same command to resume them")
+            raise SweepStopped(stop_summary(results, local.signum), signum=local.signum)
     else:
         import submitit
 
@@ -847,9 +874,17 @@ def wants_help(argv: list[str]) -> bool:
     return argv[:1] == ["help"] or any(a in ("-h", "--help") for a in argv)
 
 
-def flag(value: str) -> bool:
-    """A yes/no option's value (rerun_changed=, dry_run=)."""
-    return value.lower() in ("1", "true", "yes")
+def flag(value: str, key: str = "") -> bool:
+    """A yes/no option's value (rerun_changed=, dry_run=, probe=); anything else is refused (``dry_run=ture``
+    must not start the sweep)."""
+    v = str(value).lower()
+    if v in ("1", "true", "yes", "on"):
+        return True
+    if v in ("0", "false", "no", "off"):
+        return False
+    from caher.validate import did_you_mean
+
+    raise SweepError(f"{key or 'option'}={value}: use true or false{did_you_mean(v, ('true', 'false'))}")
 
 
 def parse(argv: list[str]) -> tuple[list[str], dict[str, str]]:
@@ -860,8 +895,10 @@ def parse(argv: list[str]) -> tuple[list[str], dict[str, str]]:
     for a in argv[1:]:
         k, sep, v = a.partition("=")
         if not sep or k not in OPTIONS:
-            raise SweepError(f"unknown option {a!r}: use key=value with key one of {', '.join(OPTIONS)} "
-                             "(caher-sweep --help says what each does)")
+            from caher.validate import did_you_mean
+
+            raise SweepError(f"unknown option {a!r}{did_you_mean(k, OPTIONS)}: use key=value with key one of "
+                             f"{', '.join(OPTIONS)} (caher-sweep --help says what each does)")
         opts[k] = v
     global HERE
     HERE = Path(os.path.abspath(Path(opts["defs_dir"]).expanduser())) if opts["defs_dir"] else BUILTIN
@@ -939,11 +976,18 @@ def print_where(sets: list[DemoSet], o: dict[str, str | None]) -> None:
     print(f"  report: {report} writes {out / 'index.html'}")
 
 
+def check_choice(key: str, value: str, valid, what: str | None = None) -> None:
+    """``SweepError`` naming the valid values, and the closest one, for a value outside them."""
+    if value not in valid:
+        from caher.validate import did_you_mean
+
+        raise SweepError(f"{what or f'{key}={value}'}: use one of {', '.join(valid)}{did_you_mean(value, valid)}")
+
+
 def run_sweep(argv: list[str]) -> list[dict]:
     experiments, o = parse(argv)
     profile = load_yaml("profile", o["profile"])
-    if o["launcher"] not in LAUNCHERS:
-        raise SweepError(f"unknown launcher {o['launcher']!r}: use one of {', '.join(LAUNCHERS)}")
+    check_choice("launcher", o["launcher"], LAUNCHERS, f"unknown launcher {o['launcher']!r}")
     try:
         jobs = int(o["jobs"]) or (os.cpu_count() or 1)
     except ValueError:
@@ -953,35 +997,14 @@ def run_sweep(argv: list[str]) -> list[dict]:
     absolute_paths(o)
     slurm = slurm_settings(o)
     data_dir = o["data_dir"]
-    rerun_changed, dry_run = flag(o["rerun_changed"]), flag(o["dry_run"])
-    runs = plan_runs(experiments, o["profile"], o["runs_dir"], data_dir)
-    if o["only"]:  # a subset of the methods, e.g. only=ddpgfd,gail to rerun two of them
-        keep = set(o["only"].split(","))
-        unknown = keep - {r.algo for r in runs}
-        if unknown:
-            raise SweepError(f"only={o['only']}: {', '.join(sorted(unknown))} not in this sweep; use some of "
-                             f"{', '.join(sorted({r.algo for r in runs}))}")
-        runs = [r for r in runs if r.algo in keep]
+    rerun_changed, dry_run = flag(o["rerun_changed"], "rerun_changed"), flag(o["dry_run"], "dry_run")
+    probe_on = flag(o["probe"], "probe")
+    # Every value checked before the plan is composed, and the plan before anything is built or started.
     device = o["device"]
     if device is not None:
-        if device not in DEVICES:
-            raise SweepError(f"device={device}: use one of {', '.join(DEVICES)}")
-        if device == "cuda" and o["launcher"] == "local" and not dry_run:
-            import torch
-
-            if not torch.cuda.is_available():
-                raise SweepError("device=cuda but torch sees no CUDA device here: use device=cpu, or run on a GPU "
-                                 "machine (launcher=slurm sends the runs to the cluster's)")
-        for r in runs:
-            r.device = device
-    if o["precision"] is not None:  # every run's arithmetic (agent.precision), after the profile's overrides
-        if o["precision"] not in PRECISIONS:
-            raise SweepError(f"precision={o['precision']}: use one of {', '.join(PRECISIONS)}")
-        for r in runs:
-            r.overrides.append(f"agent.precision={o['precision']}")
-    check_precision(runs, device)
-    if o["committed"]:  # after every override of the runs' configs, which the digest covers
-        mark_committed(runs, o["committed"], o["profile"])
+        check_choice("device", device, DEVICES)
+    if o["precision"] is not None:
+        check_choice("precision", o["precision"], PRECISIONS)
     # A GPU runs a cell's seeds best stacked (one small network leaves most of it idle, docs/stacked.md):
     # with device=cuda a cell's seeds are one process unless seeds_per_job says otherwise.
     spj = (o["seeds_per_job"] if o["seeds_per_job"] is not None
@@ -993,8 +1016,44 @@ def run_sweep(argv: list[str]) -> list[dict]:
     if seeds_per_job < 1:
         raise SweepError(f"seeds_per_job={spj}: use a whole number >= 1 (1 = one seed per process; e.g. 3 trains "
                          "a cell's 3 seeds in one process)")
+    try:
+        runs = plan_runs(experiments, o["profile"], o["runs_dir"], data_dir)
+    except Exception as e:  # a preset (of a defs_dir) or a profile's override that Hydra refuses: one line
+        from hydra.errors import HydraException
+        from omegaconf.errors import OmegaConfBaseException
+
+        if not isinstance(e, (HydraException, OmegaConfBaseException)):
+            raise
+        from caher.validate import compose_error
+
+        raise SweepError(f"composing the grid's runs: {compose_error(e)}") from None
+    if o["only"]:  # a subset of the methods, e.g. only=ddpgfd,gail to rerun two of them
+        from caher.validate import did_you_mean
+
+        keep = set(o["only"].split(","))
+        have = sorted({r.algo for r in runs})
+        unknown = keep - set(have)
+        if unknown:
+            raise SweepError(f"only={o['only']}: {', '.join(sorted(unknown))} not in this sweep"
+                             f"{did_you_mean(sorted(unknown)[0], have)}; use some of {', '.join(have)}")
+        runs = [r for r in runs if r.algo in keep]
+    if device is not None:
+        if device == "cuda" and o["launcher"] == "local" and not dry_run:
+            import torch
+
+            if not torch.cuda.is_available():
+                raise SweepError("device=cuda but torch sees no CUDA device here: use device=cpu, or run on a GPU "
+                                 "machine (launcher=slurm sends the runs to the cluster's)")
+        for r in runs:
+            r.device = device
+    if o["precision"] is not None:  # every run's arithmetic (agent.precision), after the profile's overrides
+        for r in runs:
+            r.overrides.append(f"agent.precision={o['precision']}")
+    check_precision(runs, device)
+    if o["committed"]:  # after every override of the runs' configs, which the digest covers
+        mark_committed(runs, o["committed"], o["profile"])
     here = None
-    if flag(o["probe"]) and "update_ms" in (profile.get("probe_ref") or {}) and o["launcher"] == "local":
+    if probe_on and "update_ms" in (profile.get("probe_ref") or {}) and o["launcher"] == "local":
         from experiments.probe import probe
 
         here = probe(precision_of(runs[0]) if runs else "fp32")  # a few seconds: this machine's speed, for the estimate
@@ -1003,8 +1062,11 @@ def run_sweep(argv: list[str]) -> list[dict]:
     print_where(sets, o)
     if dry_run or not todo:
         return []
-    init_store(o["tracking_uri"], f"caher-{o['profile']}")
-    build_demo_sets(sets, workers=os.cpu_count() or 1)
+    try:
+        init_store(o["tracking_uri"], f"caher-{o['profile']}")
+        build_demo_sets(sets, workers=os.cpu_count() or 1)  # each set written whole or not at all
+    except KeyboardInterrupt:
+        raise SweepStopped(stop_summary([], signal.SIGINT, sum(len(j.runs) for j in todo)), signal.SIGINT) from None
     t0 = time.time()
     results = launch(todo, o["profile"], jobs, o["launcher"], o["tracking_uri"], o["data_dir"], demo_paths,
                      o["runs_dir"], slurm)
@@ -1028,7 +1090,11 @@ def main() -> None:
         results = run_sweep(argv)
     except SweepStopped as e:
         print(f"caher-sweep: {e}", file=sys.stderr)
-        sys.exit(128 + signal.SIGTERM)
+        sys.exit(128 + e.signum)
+    except KeyboardInterrupt:  # Ctrl-C before the plan was printed: nothing was built or started
+        print("caher-sweep: stopped by SIGINT before any run started: 0 finished, 0 cut off, nothing built",
+              file=sys.stderr)
+        sys.exit(128 + signal.SIGINT)
     except SweepError as e:
         print(f"caher-sweep: error: {e}", file=sys.stderr)
         sys.exit(2)

@@ -185,7 +185,12 @@ def main() -> None:
         print(f"caher-train: error: {e}", file=sys.stderr)
         sys.exit(2)
     logging.basicConfig(level=logging.INFO, format="%(message)s")
-    app()
+    try:
+        app()
+    except KeyboardInterrupt:  # Ctrl-C before training started, or a second one: the run dir says KILLED
+        print("caher-train: interrupted (SIGINT); resume=<run dir> continues from its last checkpoint, if any",
+              file=sys.stderr)
+        sys.exit(128 + 2)
 
 
 if __name__ == "__main__":
