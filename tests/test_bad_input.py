@@ -237,3 +237,45 @@ def test_caher_train_refuses_bad_input_before_the_run_dir_in_one_line(tmp_path, 
     assert lines[0].startswith("caher-train: error: ") and bad.split("=")[0] in lines[0] and fix in lines[0], lines
     assert list(tmp_path.iterdir()) == [], list(tmp_path.iterdir())  # no runs/, outputs/, data/ or mlruns.db
     assert time.monotonic() - t0 < 120
+
+
+# -- caher-demos: every value checked before a set is built -----------------------------------------------
+@pytest.mark.fast
+@pytest.mark.parametrize("args, needle", [
+    (["standrd"], "did you mean standard?"),
+    (["standard", "countz=20"], "did you mean counts?"),
+    (["standard", "tasks=push,pick_and_plac"], "did you mean pick_and_place?"),  # before push's sets are built
+    (["standard", "counts=2000,300"], "did you mean 200?"),
+    (["standard", "qualities=high,lo"], "did you mean low?"),
+    (["task=pussh", "out=x.npz"], "did you mean push?"),
+    (["quality=hgh", "out=x.npz"], "did you mean high?"),
+    (["count=-1", "out=x.npz"], "count=-1 must be at least 1"),
+    (["seed=-2", "out=x.npz"], "seed=-2 is negative"),
+    (["workers=0", "out=x.npz"], "workers=0 must be at least 1"),
+    (["progress=maybe", "out=x.npz"], "progress must be true or false"),
+    (["export-minari", "count=21"], "count=21 is not a standard set"),
+    (["export-minari", "path=nope.npz"], "path=nope.npz does not exist"),
+])
+def test_caher_demos_refuses_bad_values_before_building(tmp_path, monkeypatch, capsys, args, needle):
+    from caher.demos import cli, dataset
+
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(dataset, "generate", lambda *a, **k: pytest.fail("generation started"))
+    argv = [*args, f"data_dir={tmp_path}/data"] if args[0] != "info" else args
+    assert cli.main(argv) == 2
+    err = [x for x in capsys.readouterr().err.splitlines() if x.strip()]
+    assert len(err) == 1 and needle in err[0], err
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.fast
+def test_export_minari_of_a_subset_says_first_that_it_builds_the_2000_set_and_how_long(tmp_path, monkeypatch, capsys):
+    from caher.demos import cli, dataset
+
+    def stop(*a, **k):
+        raise dataset.DemoDataError("stopped here by the test")
+
+    monkeypatch.setattr(dataset, "ensure_standard", stop)
+    assert cli.main(["export-minari", "count=20", f"data_dir={tmp_path}/data"]) == 2
+    out = capsys.readouterr().out
+    assert "2000" in out and re.search(r"\d+(\.\d+)? (s|min)", out) and "out=<file.npz>" in out, out

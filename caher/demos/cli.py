@@ -65,13 +65,69 @@ class UsageError(Exception):
     pass
 
 
+def _close(word: str, choices) -> str:
+    from caher.validate import did_you_mean
+
+    return did_you_mean(word, choices)
+
+
+# Seconds per episode and worker of the scripted experts, measured on a 2-core AMD EPYC (AVX2 only): 2000
+# episodes in 77 s with 2 workers (0.077) to 261 s with 1 worker beside other work (0.13).
+EPISODE_S = (0.077, 0.13)
+
+
+def build_estimate(episodes: int, workers: int) -> str:
+    """How long building ``episodes`` scripted episodes takes with ``workers`` processes, as a range."""
+    from experiments.sweep import duration
+
+    lo, hi = (episodes * s / max(1, workers) for s in EPISODE_S)
+    a, b = duration(lo, about=False), duration(hi, about=False)
+    return f"about {a}" if a == b else f"{a} to {b}"
+
+
+def check_values(cmd: str | None, opts: dict) -> None:
+    """Every value of the command checked before anything is built (``UsageError``, one line with the fix)."""
+    from caher.demos.dataset import STANDARD_COUNTS, STANDARD_QUALITIES, STANDARD_TASKS
+
+    tasks = ("push", "pick_and_place", "reach")
+    for key in ("n_envs", "workers"):
+        if key in opts and _int(opts, key) < 1:
+            raise UsageError(f"{key}={opts[key]} must be at least 1: e.g. {key}=1")
+    if "progress" in opts:
+        _bool(opts, "progress")
+    if "seed" in opts and _int(opts, "seed") < 0:
+        raise UsageError(f"seed={opts['seed']} is negative: use a whole number >= 0, e.g. seed=0")
+    if "count" in opts:
+        c = _int(opts, "count")
+        if cmd == "export-minari" and c not in STANDARD_COUNTS:
+            raise UsageError(f"count={c} is not a standard set: use count={'|'.join(map(str, STANDARD_COUNTS))} "
+                             f"or path=<file.npz>{_close(str(c), map(str, STANDARD_COUNTS))}")
+        if c < 1:
+            raise UsageError(f"count={c} must be at least 1: e.g. count=2000")
+    if "task" in opts and opts["task"] not in tasks and not opts["task"].startswith("Fetch"):
+        raise UsageError(f"task={opts['task']}: no scripted expert for it{_close(opts['task'], tasks)}; "
+                         f"use task={'|'.join(tasks)}")
+    if "quality" in opts and opts["quality"] not in STANDARD_QUALITIES:
+        raise UsageError(f"quality={opts['quality']}: use quality=high|low{_close(opts['quality'], STANDARD_QUALITIES)}")
+    for key, valid in (("tasks", STANDARD_TASKS), ("qualities", STANDARD_QUALITIES),
+                       ("counts", tuple(map(str, STANDARD_COUNTS)))):
+        if key in opts:
+            bad = [x for x in opts[key].split(",") if x and x not in valid]
+            if bad:
+                raise UsageError(f"{key}={opts[key]}: {bad[0]} is not a standard one{_close(bad[0], valid)}; "
+                                 f"use some of {','.join(valid)}")
+    if cmd in ("info", "export-minari") and "path" in opts and not os.path.exists(opts["path"]):
+        raise UsageError(f"path={opts['path']} does not exist: name a demo file (.npz) that caher-demos wrote")
+
+
 def parse(argv: list[str]) -> tuple[str | None, dict[str, str]]:
     """``[command] key=value ...`` -> (command, options with defaults filled in)."""
     cmd = None
     if argv and "=" not in argv[0]:
         cmd = argv[0]
         if cmd not in COMMANDS:
-            raise UsageError(f"unknown command {cmd!r}: use `caher-demos key=value ...`, `caher-demos standard ...`, "
+            raise UsageError(f"unknown command {cmd!r}{_close(cmd, [c for c in COMMANDS if c])}: use "
+                             "`caher-demos key=value ...`, `caher-demos standard ...`, "
                              f"`caher-demos info path=...` or `caher-demos export-minari ...`")
         argv = argv[1:]
     keys = COMMANDS[cmd]
@@ -82,13 +138,14 @@ def parse(argv: list[str]) -> tuple[str | None, dict[str, str]]:
         if not sep or not k:
             raise UsageError(f"expected key=value, got {arg!r} (valid keys: {', '.join(keys)})")
         if k not in keys:
-            raise UsageError(f"unknown key {k!r} for `caher-demos{' ' + cmd if cmd else ''}`: valid keys are "
-                             f"{', '.join(keys)}")
+            raise UsageError(f"unknown key {k!r} for `caher-demos{' ' + cmd if cmd else ''}`{_close(k, keys)}: "
+                             f"valid keys are {', '.join(keys)}")
         opts[k] = v
     out = {k: v for k, v in keys.items() if v is not None}
     out.update(opts)
     if "data_dir" in keys and "data_dir" not in out:
         out["data_dir"] = os.environ.get("CAHER_DATA", "data")
+    check_values(cmd, out)
     return cmd, out
 
 
@@ -181,6 +238,21 @@ def _export_minari(opts: dict) -> None:
         if count not in STANDARD_COUNTS:
             raise UsageError(f"count={count} is not a standard set: use count={'|'.join(map(str, STANDARD_COUNTS))} "
                              f"or path=<file.npz>")
+        from caher.demos.dataset import standard_path
+
+        src = standard_path(opts["data_dir"], opts["task"], opts["quality"], count)
+        if not src.is_file():  # what it builds first, and for how long, before it starts
+            workers = _int(opts, "workers")
+            base = standard_path(opts["data_dir"], opts["task"], opts["quality"], 2000)
+            if count in (20, 200) and not base.is_file():
+                print(f"export-minari: the standard {count}-episode set is a fixed subset of the 2000-episode one, "
+                      f"which is not in {base.parent}: building those 2000 episodes first "
+                      f"({build_estimate(2000, workers)} with workers={workers}); for {count} episodes of your own "
+                      f"instead: caher-demos task={opts['task']} quality={opts['quality']} count={count} "
+                      f"out=<file.npz>, then export-minari path=<file.npz>", flush=True)
+            elif count not in (20, 200):
+                print(f"export-minari: building the standard {count}-episode set first "
+                      f"({build_estimate(count, workers)} with workers={workers})", flush=True)
         src = ensure_standard(opts["data_dir"], opts["task"], opts["quality"], count, log=print,
                               workers=_int(opts, "workers"), progress=_bool(opts, "progress"))
     t0 = time.perf_counter()
