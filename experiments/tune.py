@@ -49,7 +49,17 @@ def parse(argv: list[str]) -> tuple[dict[str, str], list[str]]:
         elif "." in k:
             overrides.append(a)
         else:
-            raise TuneError(f"unknown option {k!r}: use one of {', '.join(OPTIONS)}, or a dotted caher-train override")
+            from caher.validate import did_you_mean
+
+            raise TuneError(f"unknown option {k!r}{did_you_mean(k, OPTIONS)}: use one of {', '.join(OPTIONS)}, "
+                            "or a dotted caher-train override")
+    for key, low in (("trials", 1), ("last", 1), ("seed", 0)):
+        try:
+            ok = int(opts[key]) >= low
+        except ValueError:
+            ok = False
+        if not ok:
+            raise TuneError(f"{key}={opts[key]}: use a whole number >= {low}, e.g. {key}={OPTIONS[key]}")
     return opts, overrides
 
 
@@ -65,9 +75,16 @@ def tune(argv: list[str]):
     name = o["study"] or f"{o['algo']}-{o['task']}"
     from caher.validate import check_tracking, validate
 
+    from hydra.errors import HydraException
+    from omegaconf.errors import OmegaConfBaseException
+
+    from caher.validate import compose_error
+
     try:  # bad values fail here, in one line, not in every trial
         validate(compose([f"algo={o['algo']}", f"task={o['task']}", *SHORT, *overrides]))
         check_tracking(o["tracking_uri"])
+    except (HydraException, OmegaConfBaseException) as e:  # an unknown algo, task or key: with did you mean
+        raise TuneError(compose_error(e)) from None
     except ValueError as e:
         raise TuneError(str(e)) from None
     try:
@@ -99,6 +116,10 @@ def tune(argv: list[str]):
 
 
 def main() -> None:
+    if any(a in ("-h", "--help", "help") for a in sys.argv[1:]):
+        print(__doc__.strip())
+        print(f"\noptions (key=value): {', '.join(f'{k}={v}' for k, v in OPTIONS.items())}")
+        return
     try:
         tune(sys.argv[1:])
     except TuneError as e:

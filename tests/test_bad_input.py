@@ -141,13 +141,19 @@ def test_an_sqlite_store_in_a_missing_folder_is_refused(tmp_path):
 
 @pytest.mark.fast
 @pytest.mark.parametrize("bad, needle", [("agent.policy_delay=0", "agent.policy_delay=0 must be at least 1"),
-                                         ("tracking_uri=http://127.0.0.1:9", "does not answer")])
+                                         ("tracking_uri=http://127.0.0.1:9", "does not answer"),
+                                         ("algo=td3_caer", "did you mean td3_caher?"),
+                                         ("train.epoch=2", "did you mean train.epochs?"),
+                                         ("trails=3", "did you mean trials?"),
+                                         ("trials=0", "trials=0: use a whole number >= 1"),
+                                         ("last=x", "last=x: use a whole number >= 1")])
 def test_tune_refuses_bad_input_before_any_trial(tmp_path, bad, needle):
     from experiments.tune import TuneError, tune
 
-    with pytest.raises(TuneError, match=re.escape(needle)):
+    with pytest.raises(TuneError, match=re.escape(needle)) as e:
         tune(["trials=1", "task=reach", f"storage=sqlite:///{tmp_path}/optuna.db", "demos.count=0", *TINY,
               f"runs_dir={tmp_path}/runs", f"tracking_uri=sqlite:///{tmp_path}/mlruns.db", bad])
+    one_line(e)
     assert not (tmp_path / "optuna.db").exists()
 
 
