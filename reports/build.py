@@ -14,6 +14,7 @@ import numpy as np
 import pandas as pd
 
 from . import claims as claims_lib
+from . import needs as needs_lib
 from . import figures, paper, tables
 from . import floor as floor_lib
 from . import trajectories as traj_lib
@@ -247,6 +248,7 @@ def build(df: pd.DataFrame, info: dict, out: Path, cfg: StatsConfig, trajectorie
     # ---- the paper's claims
     verdicts = (claims_lib.table_claims(ctx, g1, g2, demo_rates(df)) + claims_lib.count_claims(ctx, grid_groups["demos"])
                 + claims_lib.ratio_claims(ctx, grid_groups["ratio"]) + claims_lib.lambda_claims(ctx, gj, per_run, traj_missing))
+    needs_lib.fill(verdicts)
     md = claims_lib.markdown(verdicts, cfg)
     (out / "claims.md").write_text(md)
     claims_lib.frame(verdicts).to_csv(out / "claims.csv", index=False)

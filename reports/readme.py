@@ -60,7 +60,9 @@ def claims(claims_csv: Path) -> str:
     """The report's claims, one line each: where, what is tested, the verdict and, for a one-comparison claim,
     its interval and budget."""
     df = pd.read_csv(claims_csv, keep_default_na=False)
-    return "\n".join(f"- {r['where']}: {r['statement']}: **{r['answer']}** ({r['short']})" for _, r in df.iterrows())
+    needs = df["needs"] if "needs" in df else pd.Series("", index=df.index)
+    return "\n".join(f"- {r['where']}: {r['statement']}: **{r['answer']}** ({r['short']})" + (f" — {n}" if n else "")
+                     for (_, r), n in zip(df.iterrows(), needs))
 
 
 GRID_ORDER = ("table1", "table2", "demos", "ratio", "lambda")  # the paper's order: Tables 1-2, Figures 6-15
