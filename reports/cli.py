@@ -188,7 +188,10 @@ def _build(args) -> None:
         if args.profile:
             df = df[df["profile"].isin([args.profile, ""])]
         if df.empty:
-            raise ReportError(f"no runs of profile {profile} in {', '.join(map(str, paths))}")
+            from caher.validate import did_you_mean
+
+            raise ReportError(f"no runs of profile {profile} in {', '.join(map(str, paths))}"
+                              f"{did_you_mean(profile, profiles)}" + (f"; they hold {', '.join(profiles)}" if profiles else ""))
         out = Path(args.out or f"reports/out/{profile}")
         same = [p for p in paths if p.resolve() == (out / "runs.csv").resolve()]
         if same and len(paths) > 1:
@@ -397,6 +400,39 @@ def _clips(args) -> None:
           f"show them")
 
 
+def known_profiles() -> list[str]:
+    """The profiles of the checkout's sweeps (experiments/sweeps/profiles, experiments/presets_screen/profiles)."""
+    import experiments
+
+    base = Path(experiments.__file__).parent
+    return sorted({f.stem for d in ("sweeps/profiles", "presets_screen/profiles") for f in (base / d).glob("*.yaml")})
+
+
+def check_profile(args) -> None:
+    """A ``--profile`` that is no known profile and has no experiment in the store is refused with the closest
+    known one, before any hint repeats it (``make ... PROFILE=<typo>``); a profile of one's own (a defs_dir's)
+    passes where its runs are in the store. With ``--from``, the CSVs' own profiles are checked in ``_build``."""
+    from caher.validate import did_you_mean
+
+    from .gather import _client
+
+    profile = getattr(args, "profile", None)
+    if not profile or getattr(args, "from_csv", None) or args.cmd not in ("build", "export", "trajectories", "clips"):
+        return
+    known = known_profiles()
+    if profile in known:
+        return
+    uri = _uri(args)
+    try:
+        client = _client(uri)
+        if client is not None and client.get_experiment_by_name(experiment_name(profile)) is not None:
+            return
+    except Exception:  # an unreachable store: left to the command, which says so
+        return
+    raise ReportError(f"--profile {profile}: no such profile{did_you_mean(profile, known)} and no experiment "
+                      f"{experiment_name(profile)} in {uri}; use one of {', '.join(known)}")
+
+
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     warnings.filterwarnings("ignore", category=FutureWarning)
@@ -405,6 +441,7 @@ def main(argv: list[str] | None = None) -> int:
 
         configure_gl()  # MUJOCO_GL / PYOPENGL_PLATFORM are read when mujoco and PyOpenGL are imported
     try:
+        check_profile(args)
         {"build": _build, "export": _export, "trajectories": _trajectories, "floor": _floor, "curves": _curves,
          "readme": _readme, "render": _render, "clips": _clips}[args.cmd](args)
     except ReportError as e:
