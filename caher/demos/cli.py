@@ -78,10 +78,11 @@ EPISODE_S = (0.077, 0.13)
 
 def build_estimate(episodes: int, workers: int) -> str:
     """How long building ``episodes`` scripted episodes takes with ``workers`` processes, as a range."""
-    from experiments.sweep import duration
+    def duration(seconds: float) -> str:
+        return f"{seconds:.0f} s" if seconds < 90 else f"{seconds / 60:.0f} min" if seconds < 5400 else f"{seconds / 3600:.1f} h"
 
     lo, hi = (episodes * s / max(1, workers) for s in EPISODE_S)
-    a, b = duration(lo, about=False), duration(hi, about=False)
+    a, b = duration(lo), duration(hi)
     return f"about {a}" if a == b else f"{a} to {b}"
 
 
