@@ -39,7 +39,8 @@ import yaml
 from omegaconf import OmegaConf
 
 # What makes two configs the same run (comparable: all keys but caher.identity.VOLATILE) and a run dir's files
-from caher.identity import CONFIG_FILE, DEFAULT_TRACKING_URI, JOB_FILE, RUN_FILES, STATUS_FILE, comparable, resumable
+from caher.identity import (CONFIG_FILE, DEFAULT_TRACKING_URI, JOB_FILE, RUN_FILES, SPOOL_DIR, STATUS_FILE, comparable,
+                            resumable)
 
 BUILTIN = Path(__file__).parent / "sweeps"
 HERE = BUILTIN  # option defs_dir: read before the built-in experiments and profiles/ (see _folders)
@@ -334,7 +335,14 @@ def classify(r: Run, data_dir: str | None = None) -> None:
     elif st.get("status") == "FAILED":
         r.state, r.why = "restart", st.get("reason", "failed")
     elif st.get("status") == "FINISHED" and r.done_epochs >= r.epochs:
-        r.state = "finished"
+        # A run that ended while its store was away keeps what the store did not take in its spool, and stays
+        # RUNNING there: resuming it (nothing left to train) sends the rest and ends its MLflow run.
+        from caher.tracking import Spool
+
+        waiting = Spool(r.run_dir / SPOOL_DIR).pending()
+        r.state = "resume" if waiting and resumable(r.run_dir) else "finished"
+        if r.state == "resume":
+            r.why = f"{len(waiting)} MLflow records wait in its {SPOOL_DIR}"
     elif resumable(r.run_dir):
         r.state = "resume"
     else:
@@ -823,6 +831,8 @@ def usage() -> str:
     """``caher-sweep --help``: the command line, every experiment and profile with what it is, every option."""
     exps = [(e, _first_comment(yaml_path("experiment", e))) for e in names("experiment")]
     exps.append(("all", "every experiment above; the cells they share run once"))
+    exps.append(("decide", "add seeds where they decide the paper's claims: caher-sweep decide committed=FOLDER "
+                           "max_seeds=20 budget_h=12 [dry_run=true] (docs/reports.md)"))
     profs = []
     for name in names("profile"):
         p = load_yaml("profile", name)
@@ -1079,6 +1089,11 @@ def run_sweep(argv: list[str]) -> list[dict]:
 
 def main() -> None:
     argv = sys.argv[1:]
+    if argv and argv[0] == "decide":  # seeds added where they decide the claims (experiments/decide.py)
+        from experiments.decide import main as decide
+
+        decide(argv[1:])
+        return
     if not argv or wants_help(argv):
         defs = next((a.partition("=")[2] for a in argv if a.startswith("defs_dir=")), "")
         global HERE

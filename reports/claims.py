@@ -80,6 +80,7 @@ class Part:
     epoch_steps: float = float("nan")
     steps_to: float = float("nan")  # speed: the typical crossing, env steps
     labels: tuple[str, str] = ("", "")
+    cells: tuple[str, str] = ("", "")  # the sides' grid cells (the seeds a decision would add go there)
     needs: str = ""  # reports.power: the seeds that would decide it (filled by decide_lines)
 
     def answer_text(self) -> str:
@@ -261,7 +262,7 @@ def compare(ctx: Context, a: Side, b: Side, q: str, kind: str, threshold: float,
     else:
         col = "steps_to" if q == "speed" else q
         xa, xb = qa[col].to_numpy(float), qb[col].to_numpy(float)
-    base.update(quantity=q, n_a=len(xa), n_b=len(xb), budget=_budget(ca, cb),
+    base.update(quantity=q, n_a=len(xa), n_b=len(xb), budget=_budget(ca, cb), cells=(ca.cell, cb.cell),
                 seed_minutes=(_seed_minutes(ca), _seed_minutes(cb)), epoch_steps=float(np.nanmean(np.diff(
                     ca.env_steps[0], prepend=0))), method=difference_method(len(xa), len(xb), cfg))
     if q == "speed":  # seeds short of the threshold cross, if ever, after their last reading (reports.stats)
@@ -552,6 +553,22 @@ def lambda_claims(ctx: Context, lam: dict, traj: pd.DataFrame | None, traj_missi
                        [compare(ctx, Side("λ = 1", task, succ.get("1")), Side(f"λ = {big}", task, succ.get(big)), "final",
                                 "greater", 0.0, make, st)]))
     return out
+
+
+# ---- every claim ----------------------------------------------------------------------------------------------
+
+def all_claims(df: pd.DataFrame, ctx: Context, per_run: pd.DataFrame | None = None, traj_missing: str = "",
+               demo_rates: dict | None = None) -> list[Verdict]:
+    """Every claim of the paper from a tidy table (reports.gather), as the report judges them."""
+    from . import tables
+
+    _, g1 = tables.method_table(df, "table1", ctx)
+    _, g2 = tables.method_table(df, "table2", ctx)
+    gd = tables.grid_table(df, "demos", ctx)[1]
+    gr = tables.grid_table(df, "ratio", ctx)[1]
+    gj = tables.grid_table(df, "lambda", ctx, per_run)[1]
+    return (table_claims(ctx, g1, g2, demo_rates) + count_claims(ctx, gd) + ratio_claims(ctx, gr)
+            + lambda_claims(ctx, gj, per_run, traj_missing))
 
 
 # ---- output ------------------------------------------------------------------------------------------------

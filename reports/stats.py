@@ -76,6 +76,7 @@ class Curves:
     # seed has fewer); None: ``raw`` and ``env_steps`` are the readings
     readings: np.ndarray | None = None
     reading_steps: np.ndarray | None = None
+    cell: str = ""  # the runs' grid cell (caher.identity.cell_key), where they share one
 
     @property
     def n(self) -> int:
@@ -85,7 +86,7 @@ class Curves:
         """The first ``e`` epochs."""
         r, rs = (None, None) if self.readings is None else (self.readings[:, :e], self.reading_steps[:, :e])
         return Curves(self.seeds, self.epochs[:e], self.raw[:, :e], self.smooth[:, :e], self.env_steps[:, :e],
-                      self.wall_time_s[:, :e], self.per_process, self.eval_episodes, self.dropped, r, rs)
+                      self.wall_time_s[:, :e], self.per_process, self.eval_episodes, self.dropped, r, rs, self.cell)
 
     def all_readings(self) -> tuple[np.ndarray, np.ndarray]:
         """(seeds x epochs x E) the readings and their env steps (E = 1: the epochs' own)."""
@@ -139,7 +140,8 @@ def curves(df: pd.DataFrame, cfg: StatsConfig, value: str = "success") -> Curves
     return Curves(seeds=seeds, epochs=epochs, raw=m[value], smooth=np.stack([smooth(r, cfg) for r in m[value]]),
                   env_steps=m["env_steps"], wall_time_s=m["wall_time_s"], per_process=k,
                   eval_episodes=float(n_eval.mode().iloc[0]) if len(n_eval) else float("nan"),
-                  dropped=int((length - e).sum()), readings=readings, reading_steps=reading_steps)
+                  dropped=int((length - e).sum()), readings=readings, reading_steps=reading_steps,
+                  cell=str(df["cell"].iloc[0]) if "cell" in df and df["cell"].nunique() == 1 else "")
 
 
 def common(*cs: Curves) -> list[Curves]:

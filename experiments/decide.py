@@ -1,0 +1,326 @@
+"""``caher-sweep decide``: add seeds where they decide the paper's claims, and read each claim again after every
+batch without losing its error rate.
+
+    caher-sweep decide profile=verdicts committed=reports/results/verdicts max_seeds=20 budget_h=12 dry_run=true
+
+1. The committed runs (``committed=``, a results folder: every ``runs.csv`` under it, the λ grid's trajectory
+   table beside its CSV) give every claim as the report judges it (reports.claims.all_claims).
+2. Each claim has a look state (reports.sequential.LookState: the looks taken, the error spent), committed in
+   ``<committed>/decide.json``; the committed 5-seed runs are its first look. A claim is read at each look at the
+   nominal level the O'Brien-Fleming-type spending function allows there (reports.sequential.look_config), so
+   that all its looks together keep a false yes at 5 %; a claim decided at a look is stopped.
+3. For every claim still open, reports.needs gives the seeds a side that would decide it with 80 % power at its
+   observed effect, and the readings of success an epoch it needs. The claims that fit ``max_seeds`` and whose
+   cells' cost fits ``budget_h`` (cheapest first) get ``batch`` more seeds in each cell they read.
+4. The plan and its cost are printed; without ``dry_run=true`` the batch is trained (one caher-sweep per cell:
+   the profile's settings, the new seeds, ``train.evals_per_epoch`` where a speed needs it), exported to
+   ``<committed>/decide/<cell>/runs.csv``, and a look is counted for every claim that reads a cell the batch
+   grew, not only for those it was planned for (one cell serves several claims). Then the next batch, until the
+   budget is spent or nothing more can be decided.
+
+Plain data, reports' pure functions and caher-sweep itself: nothing here trains but through caher-sweep."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import yaml
+
+OPTIONS = {"profile": "verdicts", "committed": None, "max_seeds": "20", "budget_h": "12", "batch": "5",
+           "jobs": "0", "dry_run": "false", "runs_dir": "runs", "data_dir": None, "tracking_uri": None,
+           "state": None, "alpha": "0.05"}
+STATE_FILE = "decide.json"
+DECIDED = ("yes", "no")
+
+
+class DecideError(Exception):
+    """Bad input: one line, exit code 2."""
+
+
+@dataclass
+class Cell:
+    """A grid cell that a batch grows: its key, the seeds it has and will have, the readings an epoch the new
+    seeds take, the process minutes per seed, and the claims it is grown for."""
+
+    key: str
+    have: int
+    want: int
+    readings: int = 1
+    seed_minutes: float = float("nan")
+    claims: list[str] = field(default_factory=list)
+
+    @property
+    def minutes(self) -> float:
+        from reports.needs import EVAL_SHARE
+
+        return (self.want - self.have) * self.seed_minutes * (1 + EVAL_SHARE * (self.readings - 1))
+
+
+def overrides_of(cell: str) -> list[str]:
+    """The Hydra overrides of a cell key (caher.identity.cell_key: algo/task/quality/n<count>/r<ratio>/l<λ>)."""
+    algo, task, quality, n, r, lam = cell.split("/")
+    out = [f"algo={algo}", f"task={task}", f"actor.action_l2={lam[1:]}"]
+    if quality != "none":
+        out += [f"demos.quality={quality}", f"demos.count={n[1:]}", f"demos.ratio='{r[1:]}'"]
+    return out
+
+
+def experiment_of(cell: str) -> dict:
+    """A one-cell experiment (experiments/sweeps/<name>.yaml's form) for ``cell``."""
+    algo, task, quality, n, r, lam = cell.split("/")
+    axes = {"actor.action_l2": [float(lam[1:]) if "." in lam else int(lam[1:])]}
+    if quality != "none":
+        axes.update({"demos.quality": [quality], "demos.count": [int(n[1:])], "demos.ratio": [r[1:]]})
+    return {"reproduces": f"seeds added to {cell} (caher-sweep decide)", "methods": [algo], "tasks": [task],
+            "axes": axes}
+
+
+# ---- the evidence and the state ---------------------------------------------------------------------------
+
+def load(committed: Path):
+    """(tidy table, trajectories per run or None) of a results folder."""
+    import pandas as pd
+
+    from reports import gather, trajectories
+
+    csvs = sorted(committed.rglob("runs.csv"))
+    if not csvs:
+        raise DecideError(f"committed={committed}: no runs.csv under it; give a results folder, e.g. "
+                          "committed=reports/results/verdicts")
+    df = pd.concat([gather.read_csv(p) for p in csvs], ignore_index=True)
+    df = df[gather.is_finished(df["status"])].drop_duplicates(["run_id", "epoch"])
+    per_run = None
+    traj = sorted(committed.rglob(trajectories.FILE))
+    if traj:
+        t = pd.concat([trajectories.read(p) for p in traj], ignore_index=True)
+        per_run = trajectories.per_run(t[t["run_id"].isin(set(df["run_id"]))])
+    return df, per_run
+
+
+def read_state(path: Path, max_n: int, alpha: float) -> dict:
+    """{claim: LookState}; a claim not in the file starts with no look."""
+    from reports.sequential import LookState
+
+    if not path.is_file():
+        return {}
+    raw = json.loads(path.read_text())
+    states = {k: LookState.from_dict(v) for k, v in raw.get("claims", {}).items()}
+    for k, s in states.items():
+        if s.max_n != max_n:
+            raise DecideError(f"{path}: claim {k!r} was planned with max_seeds={s.max_n}; keep max_seeds={s.max_n} "
+                              "(a changed maximum invalidates its earlier looks)")
+    return states
+
+
+def write_state(path: Path, states: dict) -> None:
+    path.write_text(json.dumps({"claims": {k: s.to_dict() for k, s in sorted(states.items())}}, indent=1) + "\n")
+
+
+def verdicts_at(df, per_run, cfg, floor, level: float):
+    from reports import claims, tables
+    from reports.build import demo_rates
+
+    ctx = tables.Context(dataclasses.replace(cfg, ci=level), "verdicts", floor)
+    return {v.statement: v for v in claims.all_claims(df, ctx, per_run, demo_rates=demo_rates(df))}
+
+
+def look(df, per_run, states: dict, max_n: int, alpha: float) -> dict:
+    """Read every claim at its own look: {claim: (Verdict at the look's level, LookState after it)}. A claim's
+    look is counted when its seeds grew since its last one (the committed runs are the first)."""
+    from reports import floor as floor_lib
+    from reports.sequential import LookState, next_level, record_look
+    from reports.stats import StatsConfig
+
+    cfg, floor = StatsConfig(), floor_lib.read()
+    base = verdicts_at(df, per_run, cfg, floor, cfg.ci)
+    out, levels = {}, {}
+    for name, v in base.items():
+        s = states.get(name) or LookState(claim=name, max_n=max_n, alpha=alpha)
+        n = v.n
+        if s.answers and s.answers[-1] in DECIDED or n < cfg.verdict_seeds:
+            out[name] = (v, s)
+            continue
+        if s.looks and n <= s.looks[-1]:  # no new seeds: the last look stands
+            out[name] = (v, s)
+            continue
+        level = round(next_level(s, n), 6)
+        levels.setdefault(level, []).append((name, s, n))
+    for level, items in levels.items():
+        at = verdicts_at(df, per_run, cfg, floor, level)
+        for name, s, n in items:
+            v = at[name]
+            out[name] = (v, record_look(s, n, v.answer.value))
+    return out
+
+
+# ---- the plan -----------------------------------------------------------------------------------------------
+
+def plan(read: dict, max_n: int, budget_min: float, batch: int) -> tuple[dict[str, Cell], list[str]]:
+    """The cells of the next batch and a line per claim saying why it is or is not in it."""
+    from reports.needs import claim_need, part_need
+
+    cells: dict[str, Cell] = {}
+    lines, spent = [], 0.0
+    todo = []
+    for name, (v, s) in read.items():
+        if s.answers and s.answers[-1] in DECIDED:
+            lines.append(f"  decided: {name}: {s.answers[-1]} at look {len(s.looks)} ({s.looks[-1]} seeds a side)")
+            continue
+        need = claim_need(v)
+        if need is None:
+            lines.append(f"  nothing to add: {name}: {v.answer_text()}")
+            continue
+        if need.seeds is None:
+            lines.append(f"  not decidable within the caps: {name}: {need.why}")
+            continue
+        if need.seeds > max_n:
+            lines.append(f"  not decidable within the caps: {name}: needs about {need.seeds} seeds a side, "
+                         f"max_seeds={max_n}")
+            continue
+        open_parts = [p for i, p in enumerate(v.parts) if part_need(p, held=i in v.no_parts) is not None]
+        todo.append((need.minutes if math.isfinite(need.minutes) else math.inf, name, need, open_parts))
+    for _, name, need, parts in sorted(todo, key=lambda t: t[0]):
+        grow = {}
+        for p in parts:
+            for cell, have, m in zip(p.cells, (p.n_a, p.n_b), p.seed_minutes):
+                if not cell:
+                    continue
+                c = cells.get(cell) or grow.get(cell) or Cell(cell, have, have, 1, m)
+                want = min(max_n, max(c.want, have + batch))
+                grow[cell] = Cell(cell, c.have, want, max(c.readings, need.readings), m, c.claims)
+        cost = sum(c.minutes for c in grow.values()) - sum(cells[k].minutes for k in grow if k in cells)
+        if spent + cost > budget_min:
+            lines.append(f"  over the budget: {name}: this batch would cost {cost / 60:.1f} core-hours more")
+            continue
+        spent += cost
+        for k, c in grow.items():
+            c.claims.append(name)
+            cells[k] = c
+        lines.append(f"  planned: {name}: about {need.seeds} seeds a side at {need.readings} reading"
+                     f"{'s' if need.readings > 1 else ''} an epoch in the end; this batch grows "
+                     f"{', '.join(sorted(grow))}")
+    return cells, lines
+
+
+def print_plan(cells: dict[str, Cell], lines: list[str], budget_min: float, jobs: int) -> None:
+    total = sum(c.minutes for c in cells.values())
+    print(f"caher-sweep decide: {len(cells)} cell{'s' if len(cells) != 1 else ''} to grow, "
+          f"{sum(c.want - c.have for c in cells.values())} runs, about {total / 60:.1f} core-hours "
+          f"(about {total / 60 / max(1, jobs):.1f} h on {jobs} core{'s' if jobs != 1 else ''}; budget "
+          f"{budget_min / 60:.1f} h)")
+    for c in sorted(cells.values(), key=lambda c: c.key):
+        print(f"  {c.key}: seeds {c.have}..{c.want - 1} at {c.readings} reading{'s' if c.readings > 1 else ''} an "
+              f"epoch, about {c.minutes / 60:.1f} core-hours, for {len(c.claims)} claim{'s' if len(c.claims) != 1 else ''}")
+    print("claims:")
+    for line in lines:
+        print(line)
+
+
+# ---- one batch ----------------------------------------------------------------------------------------------
+
+def train(cells: dict[str, Cell], o: dict, committed: Path) -> None:
+    """Train each cell's new seeds through caher-sweep (the profile's settings, those seeds, the readings), and
+    export them to ``<committed>/decide/<cell>/runs.csv``."""
+    from experiments import sweep
+
+    base = sweep.load_yaml("profile", o["profile"])
+    for c in cells.values():
+        with tempfile.TemporaryDirectory(prefix="caher-decide-") as tmp:
+            d = Path(tmp)
+            (d / "profiles").mkdir()
+            prof = dict(base, seeds=list(range(c.have, c.want)), seeds_per_job=min(5, c.want - c.have))
+            extra = [f"train.evals_per_epoch={c.readings}"] if c.readings > 1 else []
+            prof["overrides"] = [*base.get("overrides", []), *extra]
+            (d / "profiles" / f"{o['profile']}.yaml").write_text(yaml.safe_dump(prof))
+            (d / "decide_cell.yaml").write_text(yaml.safe_dump(experiment_of(c.key)))
+            args = ["decide_cell", f"defs_dir={d}", f"profile={o['profile']}", f"jobs={o['jobs']}",
+                    f"runs_dir={o['runs_dir']}"]
+            args += [f"{k}={o[k]}" for k in ("data_dir", "tracking_uri") if o[k]]
+            sweep.run_sweep(args)
+        out = committed / "decide" / c.key.replace("/", "+").replace(":", "-") / "runs.csv"
+        out.parent.mkdir(parents=True, exist_ok=True)
+        export(o, c.key, out)
+
+
+def export(o: dict, cell: str, out: Path) -> None:
+    from reports import gather
+    from caher.identity import DEFAULT_TRACKING_URI
+
+    df, _ = gather.gather(o["profile"], o["tracking_uri"] or DEFAULT_TRACKING_URI)
+    df = df[(df["cell"] == cell) & gather.is_finished(df["status"])]
+    gather.write_csv(df, out)
+    print(f"{out}: {df['run_id'].nunique()} runs of {cell}")
+
+
+# ---- the command --------------------------------------------------------------------------------------------
+
+def parse(argv: list[str]) -> dict:
+    o = dict(OPTIONS)
+    for a in argv:
+        if "=" not in a:
+            raise DecideError(f"{a!r}: options are key=value ({', '.join(OPTIONS)})")
+        k, v = a.split("=", 1)
+        if k not in o:
+            import difflib
+
+            close = difflib.get_close_matches(k, OPTIONS, 1)
+            raise DecideError(f"unknown option {k!r}" + (f": did you mean {close[0]}=?" if close else
+                                                          f": use one of {', '.join(OPTIONS)}"))
+        o[k] = v
+    if not o["committed"]:
+        raise DecideError("decide needs committed=FOLDER, the results folder it adds to (e.g. "
+                          "committed=reports/results/verdicts)")
+    for k in ("max_seeds", "batch", "jobs"):
+        try:
+            int(o[k])
+        except ValueError:
+            raise DecideError(f"{k}={o[k]!r} is not a whole number: e.g. {k}={OPTIONS[k]}") from None
+    try:
+        float(o["budget_h"])
+    except ValueError:
+        raise DecideError(f"budget_h={o['budget_h']!r} is not a number of hours: e.g. budget_h=12") from None
+    if o["dry_run"] not in ("true", "false"):
+        raise DecideError(f"dry_run={o['dry_run']!r}: true or false")
+    return o
+
+
+def run(argv: list[str]) -> dict:
+    """The decide loop; returns the claims' states."""
+    import os
+
+    o = parse(argv)
+    committed = Path(o["committed"]).resolve()
+    if not committed.is_dir():
+        raise DecideError(f"committed={o['committed']}: no such folder")
+    max_n, batch, alpha = int(o["max_seeds"]), int(o["batch"]), float(o["alpha"])
+    jobs = int(o["jobs"]) or (os.cpu_count() or 1)
+    budget = float(o["budget_h"]) * 60 * jobs  # process minutes: budget_h of wall time on `jobs` cores
+    state_path = Path(o["state"]) if o["state"] else committed / STATE_FILE
+    states = read_state(state_path, max_n, alpha)
+    while True:
+        df, per_run = load(committed)
+        read = look(df, per_run, states, max_n, alpha)
+        states = {k: s for k, (_, s) in read.items()}
+        if o["dry_run"] == "false":
+            write_state(state_path, states)  # every look taken is committed before anything else runs
+        cells, lines = plan(read, max_n, budget, batch)
+        print_plan(cells, lines, budget, jobs)
+        if not cells or o["dry_run"] == "true":
+            return states
+        train(cells, o, committed)
+        budget -= sum(c.minutes for c in cells.values())
+
+
+def main(argv: list[str]) -> None:
+    import sys
+
+    try:
+        run(argv)
+    except DecideError as e:
+        print(f"caher-sweep decide: {e}", file=sys.stderr)
+        raise SystemExit(2) from None

@@ -1,0 +1,65 @@
+"""caher-sweep decide: the committed runs as the first look of every claim, the plan of seeds that would decide
+the open ones within the caps, and a look counted only when a claim's seeds grew (experiments/decide.py)."""
+
+import json
+
+import pytest
+
+from experiments import decide
+from reports import gather, synthetic
+
+pytestmark = pytest.mark.fast
+
+
+@pytest.fixture(scope="module")
+def committed(tmp_path_factory):
+    """A results folder of synthetic runs (5 seeds, Tables 1-2 and the ratio grid)."""
+    d = tmp_path_factory.mktemp("committed")
+    recs = synthetic.records(seeds=(0, 1, 2, 3, 4), epochs=8, eval_episodes=20, only={"table1", "table2", "ratio"},
+                             profile="verdicts")
+    (d / "table1").mkdir()
+    gather.write_csv(synthetic.frame(recs), d / "table1" / "runs.csv")
+    return d
+
+
+def test_a_cell_key_and_its_one_cell_experiment_agree():
+    from experiments.sweep import cell_overrides
+
+    for cell in ("td3_caher/push/high/n2000/r1:1/l1", "ddpg/pick_and_place/none/n0/r-/l1"):
+        exp = decide.experiment_of(cell)
+        (ov,) = cell_overrides(exp)
+        assert sorted(ov) == sorted(decide.overrides_of(cell)), (ov, decide.overrides_of(cell))
+
+
+def test_the_first_look_is_the_committed_runs_and_a_rerun_takes_no_new_look(committed):
+    df, per_run = decide.load(committed)
+    read = decide.look(df, per_run, {}, max_n=20, alpha=0.05)
+    looked = {k: s for k, (_, s) in read.items() if s.looks}
+    assert looked and all(s.looks == [5] and 0 < s.spent < 0.025 for s in looked.values())
+    again = decide.look(df, per_run, {k: s for k, (_, s) in read.items()}, max_n=20, alpha=0.05)
+    assert all(again[k][1].looks == s.looks and again[k][1].spent == s.spent for k, s in looked.items())
+
+
+def test_the_plan_stays_in_the_caps_and_says_why_a_claim_is_left(committed, capsys):
+    df, per_run = decide.load(committed)
+    read = decide.look(df, per_run, {}, max_n=20, alpha=0.05)
+    cells, lines = decide.plan(read, max_n=20, budget_min=600.0, batch=5)
+    assert all(c.want <= 20 and c.want - c.have <= 5 for c in cells.values())
+    assert sum(c.minutes for c in cells.values()) <= 600.0
+    assert len(lines) == len(read)  # one line per claim: planned, decided, or why not
+    assert not decide.plan(read, max_n=20, budget_min=0.0, batch=5)[0]  # no budget, no cells
+    decide.print_plan(cells, lines, 600.0, 2)
+    assert "core-hours" in capsys.readouterr().out
+
+
+def test_a_dry_run_writes_no_state_and_bad_input_is_one_line(committed, capsys):
+    decide.run([f"committed={committed}", "max_seeds=20", "budget_h=1", "dry_run=true", "jobs=1"])
+    assert not (committed / decide.STATE_FILE).exists()
+    for argv, word in ((["max_seeds=20"], "committed="), ([f"committed={committed}", "max_seed=3"], "did you mean max_seeds"),
+                       ([f"committed={committed}", "budget_h=lots"], "budget_h")):
+        with pytest.raises(decide.DecideError, match=word):
+            decide.run(argv)
+    state = committed / "s.json"
+    state.write_text(json.dumps({"claims": {"x": {"claim": "x", "max_n": 10, "looks": [5], "spent": 0.001}}}))
+    with pytest.raises(decide.DecideError, match="max_seeds=10"):
+        decide.run([f"committed={committed}", f"state={state}", "max_seeds=20", "dry_run=true"])
