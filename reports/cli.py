@@ -8,6 +8,7 @@
     caher-report curves --from runs.csv --algo td3_caher               # per-seed success per epoch, markdown
     caher-report render runs/quick/.../s0 -o episode.gif               # one eval episode of a run's policy
     caher-report clips --profile quick                                 # one clip per λ of Figures 14-15's grid
+    caher-report compare mine.csv --with reports/results/verdicts      # your runs beside the committed ones
 """
 
 from __future__ import annotations
@@ -99,6 +100,13 @@ def parser() -> argparse.ArgumentParser:
     r = sub.add_parser("readme", help="regenerate the README's results section from a committed results folder")
     r.add_argument("--results", required=True, help="a results folder, e.g. reports/results/quick")
     r.add_argument("--readme", default="README.md", help="the file to update (default %(default)s)")
+    m = sub.add_parser("compare", help="your runs beside the committed ones: every cell both hold, side by side, "
+                                       "with the claims' rules read between them")
+    m.add_argument("mine", metavar="MINE.csv", nargs="+", help="your tidy CSVs (caher-report export) or folders")
+    m.add_argument("--with", dest="committed", metavar="CSV", nargs="+",
+                   help="the committed runs: CSVs or folders holding runs.csv (default reports/results/verdicts)")
+    m.add_argument("--out", default="reports/out/compare", help="output folder (default %(default)s)")
+    m.add_argument("--floor", help="chance-floor table (default reports/results/chance_floor.csv)")
     return p
 
 
@@ -357,6 +365,14 @@ def _readme(args) -> None:
     print(f"{args.readme}: results section rebuilt from {results}")
 
 
+def _compare(args) -> None:
+    from . import compare
+
+    out = Path(args.out)
+    cmp = compare.run(args.mine, args.committed or [str(compare.DEFAULT_WITH)], out, floor_path=args.floor)
+    print("\n".join(compare.summary(cmp, out)))
+
+
 def _render(args) -> None:
     from . import render
 
@@ -443,7 +459,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         check_profile(args)
         {"build": _build, "export": _export, "trajectories": _trajectories, "floor": _floor, "curves": _curves,
-         "readme": _readme, "render": _render, "clips": _clips}[args.cmd](args)
+         "readme": _readme, "render": _render, "clips": _clips, "compare": _compare}[args.cmd](args)
     except ReportError as e:
         print(f"caher-report: error: {e}", file=sys.stderr)
         return 2
