@@ -32,8 +32,9 @@ def flatten(d: dict, prefix: str = "") -> dict[str, str]:
     return out
 
 
-def git_state() -> tuple[str, bool]:
-    """(commit, dirty) of the source tree this package was imported from; ('unknown', False) outside git."""
+def git_state(paths: tuple[str, ...] = ()) -> tuple[str, bool]:
+    """(commit, dirty) of the source tree this package was imported from; ('unknown', False) outside git.
+    ``paths``: git pathspecs dirt counts in (default: the whole tree)."""
     import subprocess
 
     root = Path(__file__).resolve().parents[1]
@@ -41,7 +42,7 @@ def git_state() -> tuple[str, bool]:
         commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, timeout=10)
         if commit.returncode != 0:
             return "unknown", False
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root,
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--", *paths], cwd=root,
                                capture_output=True, text=True, timeout=10)
         return commit.stdout.strip(), bool(dirty.stdout.strip())
     except (OSError, subprocess.SubprocessError):
@@ -470,6 +471,9 @@ class Tracker:
             log.warning("MLflow store %s did not take the end of run %s (%s): it stays RUNNING there; "
                         "caher-train resume=<run dir> sends what waits in %s and sets its status",
                         redact(self.uri), self.run_id, _first_line(e), self.spool.dir)
+            # a record of its own, so that the spool shows the run unfinished in the store even when every
+            # metric got there (caher-sweep resumes a finished run whose spool holds records)
+            self.spool.append({"kind": "end", "run_id": self.run_id, "status": status})
             return
         left = len(self.spool.pending()) if self.spool is not None else 0
         if left:
@@ -488,6 +492,8 @@ class Tracker:
             self.client.log_artifact(run_id, str(local), rec["artifact_path"])
         elif kind == "tags":
             self.client.log_batch(run_id, tags=[RunTag(k, v) for k, v in rec["tags"].items()], synchronous=True)
+        elif kind == "end":
+            pass  # nothing to send: the resumed run that flushes it ends its MLflow run itself
         else:
             raise ValueError(f"unknown spool record kind {kind!r}")
 

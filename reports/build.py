@@ -45,6 +45,7 @@ class Report:
     entries: list[Entry]
     provenance: dict
     notes: list[str]
+    bottom: list[str] = field(default_factory=list)  # the report's first lines: claims, levels, budget
 
 
 def _color(algo: str, extras: list[str]) -> str:
@@ -106,6 +107,11 @@ def runs_cpu(df: pd.DataFrame, from_store: bool) -> str:
     return "unknown (the CSV does not record the machine that made the runs)"
 
 
+# What "dirty" means for a report: the code that computes it differs from its commit (results, docs and the README
+# the report itself rewrites do not count).
+CODE_PATHS = ("caher", "reports", "experiments", "baselines", ":(exclude)reports/results", "pyproject.toml")
+
+
 def provenance(df: pd.DataFrame, info: dict, ctx: tables.Context, floor_path: Path) -> dict:
     runs = df.assign(wall_seed=seed_wall_time_s(df)).groupby("run_id").agg(
         wall=("wall_seed", "max"), commit=("git_commit", "first"), dirty=("git_dirty", "first"), seed=("seed", "first"),
@@ -113,7 +119,7 @@ def provenance(df: pd.DataFrame, info: dict, ctx: tables.Context, floor_path: Pa
     commits = runs.groupby("commit").size().sort_values(ascending=False)
     from caher.tracking import git_state
 
-    commit, dirty = git_state()
+    commit, dirty = git_state(CODE_PATHS)
     floor_line = (f"{shown_path(floor_path)} ({', '.join(f'{t}: {floor_lib.describe(ctx.floor, t)}' for t in paper.TASKS)})"
                   if ctx.floor is not None else f"none ({shown_path(floor_path)} missing: `caher-report floor`)")
     return {
@@ -255,7 +261,60 @@ def build(df: pd.DataFrame, info: dict, out: Path, cfg: StatsConfig, trajectorie
     entries.insert(1, Entry("claims", "The paper's claims", "the paper's qualitative claims about Tables 1-2 and "
                                                               "Figures 6-15", [out / "claims.md", out / "claims.csv"],
                             markdown=md, html=claims_lib.html(verdicts, cfg, _html)))
-    return Report(out, entries, provenance(df, info, ctx, floor_path), notes)
+    prov = provenance(df, info, ctx, floor_path)
+    return Report(out, entries, prov, notes, bottom_line(verdicts, {"table1": t1, "table2": t2}, df, prov))
+
+
+def bottom_line(verdicts, tables_: dict, df: pd.DataFrame, prov: dict) -> list[str]:
+    """The report's first lines: how many claims are decided and which way, ours' and DDPGfD's levels in Tables
+    1-2 against the paper's, and the budget they were judged on."""
+    from .stats import Answer
+
+    out = []
+    if verdicts:
+        counts = {a: sum(v.answer is a for v in verdicts) for a in Answer}
+        shown = ", ".join(f"{n} {render}" for a, render in ((Answer.YES, "yes"), (Answer.NO, "no"),
+                                                         (Answer.UNSURE, "cannot tell"),
+                                                         (Answer.NOT_REACHED, "not reached in this budget"),
+                                                         (Answer.TOO_FEW, "too few seeds"), (Answer.NO_RUNS, "no runs"),
+                                                         (Answer.NO_TABLE, "no trajectory table"))
+                          if (n := counts[a]) or a in (Answer.YES, Answer.NO, Answer.UNSURE))
+        out.append(f"The paper's claims: {len(verdicts)} judged, {shown} (a yes or no needs 5 seeds a side; every "
+                   f"undecided claim says what would decide it).")
+    for name, t in tables_.items():
+        num = t.numbers.set_index("method") if len(t.numbers) else None
+        if num is None:
+            continue
+        parts = []
+        for algo in (paper.OURS, "ddpgfd"):
+            if algo not in num.index:
+                continue
+            r = num.loc[algo]
+            cells = []
+            for task in paper.TASKS:
+                ema = r.get(f"{task}.best_ema", np.nan)
+                if not np.isfinite(ema):
+                    continue
+                rising = " still rising" if bool(r.get(f"{task}.best_ema_still_rising", False)) else ""
+                cells.append(f"{paper.TASK_LABEL[task]} {ema:.2f}{rising} (paper {r[f'{task}.paper_best']:.2f}), "
+                             f"final {r[f'{task}.final']:.2f}")
+            if cells:
+                parts.append(f"{LABEL[algo]}: " + "; ".join(cells))
+        if parts:
+            q = paper.TABLE_QUALITY[name]
+            out.append(f"{'Table 1' if name == 'table1' else 'Table 2'} ({q}-quality demos), best EMA against the "
+                       f"paper's best performance: " + " — ".join(parts) + ".")
+    runs = df.groupby("run_id").agg(epochs=("epoch", "max"), steps=("env_steps", "max"))
+    if len(runs):
+        out.append(f"Budget: {len(runs)} finished runs, seeds {prov.get('seeds', '')}, "
+                   f"{int(runs['epochs'].min())}–{int(runs['epochs'].max())} epochs "
+                   f"({_steps_k(runs['steps'].min())}–{_steps_k(runs['steps'].max())} env steps per seed), "
+                   f"{prov.get('total compute time', '').split(' (')[0]} of process time.")
+    return out
+
+
+def _steps_k(x: float) -> str:
+    return f"{x / 1000:.0f} k" if x >= 1000 else f"{x:.0f}"
 
 
 def demo_rates(df: pd.DataFrame) -> dict:

@@ -15,7 +15,7 @@ from .build import Report
 CSS = """
 body{font-family:system-ui,sans-serif;max-width:1180px;margin:1.5em auto;padding:0 1em;color:#222;line-height:1.4}
 h1{font-size:1.5em}h2{font-size:1.2em;margin-top:2em;border-bottom:1px solid #ddd;padding-bottom:.2em}h3{font-size:1.05em}
-table.tbl{border-collapse:collapse;font-size:12.5px;margin:.5em 0;display:block;overflow-x:auto}
+table.tbl{border-collapse:collapse;font-size:12.5px;margin:.5em 0 1em}table.tbl caption{text-align:left;font-weight:600;padding:.2em 0}
 table.tbl th,table.tbl td{border:1px solid #ccc;padding:3px 6px;text-align:right;white-space:nowrap}
 table.tbl th{background:#f3f3f3;white-space:normal;text-align:center}table.tbl td:first-child{text-align:left}
 table.prov td{padding:2px 10px 2px 0;vertical-align:top}table.prov td:first-child{color:#555;white-space:nowrap}
@@ -74,11 +74,16 @@ def write(report: Report) -> tuple[Path, Path]:
         md += [f"**{n}**", ""]
         h.append(f"<p class='top'><b>{_code(n)}</b></p>")
     notes = [n for n in report.notes if not n.startswith("These runs learn nothing")]
-    md += [intro, "", "## Provenance", ""]
-    md += [f"- {k}: {v}" for k, v in report.provenance.items()]
+    md += [intro, ""]
     h.append("<p>Reproduces the figures and tables of <i>Efficient hindsight reinforcement learning using "
-             "demonstrations for robotic tasks with sparse rewards</i> from the runs of one profile.</p>"
-             "<h2>Provenance</h2><table class='prov'>")
+             "demonstrations for robotic tasks with sparse rewards</i> from the runs of one profile.</p>")
+    if report.bottom:
+        md += ["## Bottom line", ""] + [f"- {b}" for b in report.bottom] + [""]
+        h.append("<h2>Bottom line</h2><ul class='bottom'>" + "".join(f"<li>{_code(b)}</li>" for b in report.bottom)
+                 + "</ul>")
+    md += ["## Provenance", ""]
+    md += [f"- {k}: {v}" for k, v in report.provenance.items()]
+    h.append("<h2>Provenance</h2><table class='prov'>")
     h += [f"<tr><td>{html.escape(k)}</td><td>{_code(v)}</td></tr>" for k, v in report.provenance.items()]
     h.append("</table>")
     for n in notes:
@@ -87,7 +92,7 @@ def write(report: Report) -> tuple[Path, Path]:
 
     # Heading ids in the order the page has them (the headings above, then the contents, then each entry's).
     ids = Anchors()
-    for t in ("caher reproduction report", "Provenance", "Contents"):
+    for t in ("caher reproduction report", *(["Bottom line"] if report.bottom else []), "Provenance", "Contents"):
         ids(t)
     absent = [e for e in report.entries if e.missing]
     if absent:

@@ -17,6 +17,17 @@ from .paper import LABEL, MAKE_TARGET, TASK_LABEL, TASKS
 from .stats import (Curves, StatsConfig, aggregate, aggregate_name, best_smoothed, still_rising, curves, difference, final, one_sample,
                     per_seed, seed_range)
 
+def in_checkout() -> bool:
+    """The folder the command runs in is a caher checkout (its Makefile has the reproduce targets)."""
+    from pathlib import Path
+
+    mk = Path.cwd() / "Makefile"
+    try:
+        return mk.is_file() and "reproduce-table1:" in mk.read_text()
+    except OSError:
+        return False
+
+
 # ---- selecting a grid's runs from the tidy table ---------------------------------------------------------
 
 
@@ -111,7 +122,11 @@ class Context:
     floor: pd.DataFrame | None = None
 
     def make(self, experiment: str) -> str:
-        return f"make {MAKE_TARGET[experiment]} PROFILE={self.profile}"
+        """The command that makes an experiment's runs: the make target in a checkout (a Makefile that has it in
+        the folder the report is built from), else caher-sweep itself."""
+        if in_checkout():
+            return f"make {MAKE_TARGET[experiment]} PROFILE={self.profile}"
+        return f"caher-sweep {experiment} profile={self.profile}"
 
     def floor_raw(self, c: Curves, task: str) -> tuple[np.ndarray | None, str]:
         """(seeds x epochs) success of the zero action on ``c``'s eval episodes, and its source."""
@@ -246,24 +261,24 @@ class Table:
         return "\n".join(parts) + "\n"
 
     def html(self) -> str:
-        """The shown table with one header group per task ("Push: best raw" -> group "Push", column "best raw")
-        and each range on a second line, so that both tasks fit a page's width."""
+        """The shown table as one HTML table per column group ("Push: best raw" -> group "Push", column "best
+        raw"), each with the ungrouped columns first and each range on a second line, so that every table fits a
+        page's width (a table of both tasks side by side did not at 1280 px)."""
         cols = [str(c) for c in self.shown.columns]
         split = [c.split(": ", 1) if ": " in c else ["", c] for c in cols]
-        top, i = [], 0
-        while i < len(split):
-            j = i
-            while j < len(split) and split[j][0] == split[i][0]:
-                j += 1
-            g = split[i][0]
-            top.append(f"<th rowspan='2'>{_esc(split[i][1])}</th>" if not g else f"<th colspan='{j - i}'>{_esc(g)}</th>")
-            if not g and j - i > 1:  # several ungrouped columns: one header cell each
-                top[-1:] = [f"<th rowspan='2'>{_esc(s[1])}</th>" for s in split[i:j]]
-            i = j
-        sub = "".join(f"<th>{_esc(s[1])}</th>" for s in split if s[0])
-        body = "".join("<tr>" + "".join(f"<td>{_cell(v)}</td>" for v in row) + "</tr>"
-                       for row in self.shown.itertuples(index=False))
-        return f"<table class='tbl'><thead><tr>{''.join(top)}</tr><tr>{sub}</tr></thead><tbody>{body}</tbody></table>"
+        lead = [i for i, s in enumerate(split) if not s[0]]
+        groups = list(dict.fromkeys(s[0] for s in split if s[0]))
+        rows = list(self.shown.itertuples(index=False))
+
+        def one(idx: list[int], caption: str) -> str:
+            head = "".join(f"<th>{_esc(split[i][1])}</th>" for i in idx)
+            body = "".join("<tr>" + "".join(f"<td>{_cell(row[i])}</td>" for i in idx) + "</tr>" for row in rows)
+            cap = f"<caption>{_esc(caption)}</caption>" if caption else ""
+            return f"<table class='tbl'>{cap}<thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
+
+        if not groups:
+            return one(lead, "")
+        return "".join(one(lead + [i for i, s in enumerate(split) if s[0] == g], g) for g in groups)
 
     def write(self, out) -> list:
         csv, md = out / f"{self.name}.csv", out / f"{self.name}.md"
