@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import re
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -169,6 +170,7 @@ class Cell:
     level: Reading
     speed: Reading
     same_runs: int = 0  # runs of mine that are committed runs (same run id)
+    same_curves: int = 0  # seeds of mine whose success equals the committed seed's, epoch for epoch
 
     @property
     def budget_line(self) -> str:
@@ -192,10 +194,19 @@ def compare_cell(ctx: Context, cell: str, mine_rows: pd.DataFrame, committed_row
     else:
         if diff:
             cm, cc = common(cm, cc)
-        level = read(ctx, task, cm, cc, "final", make)
-        speed = read(ctx, task, cm, cc, "speed", make)
+        with warnings.catch_warnings():  # a side none of whose seeds reach the threshold has no spans to average
+            warnings.simplefilter("ignore", RuntimeWarning)
+            level = read(ctx, task, cm, cc, "final", make)
+            speed = read(ctx, task, cm, cc, "speed", make)
     same = len(set(mine_rows["run_id"]) & set(committed_rows["run_id"]))
-    return Cell(cell, task, cm, cc, bud, diff, epochs_only, level, speed, same)
+    return Cell(cell, task, cm, cc, bud, diff, epochs_only, level, speed, same, same_curves(cm, cc))
+
+
+def same_curves(a: Curves, b: Curves) -> int:
+    """How many seeds of ``a`` read the same success as ``b``'s seed of that number, on their common epochs."""
+    e = min(len(a.epochs), len(b.epochs))
+    rows = {s: i for i, s in enumerate(b.seeds)}
+    return sum(1 for i, s in enumerate(a.seeds) if s in rows and np.array_equal(a.raw[i, :e], b.raw[rows[s], :e]))
 
 
 # ---- all cells -----------------------------------------------------------------------------------------------
@@ -267,6 +278,9 @@ def cell_markdown(c: Cell, cfg: StatsConfig) -> str:
         lines.append(f"- **{c.budget_line}**")
     if c.same_runs:
         lines.append(f"- {c.same_runs} of mine's runs are committed runs (the same run id)")
+    if c.same_curves:
+        lines.append(f"- {c.same_curves} of mine's {c.mine.n} seeds read the same success as the committed seed of "
+                     f"that number, epoch for epoch")
     lines.append(f"- final success (mine − committed, alike within ±{LEVEL_BAND:g}): **{c.level.text()}**")
     lines.append(f"- speed (env steps mine / committed, alike within {1 / SPEED_BAND:.2f}–{SPEED_BAND:.2f}): "
                  f"**{c.speed.text()}**")
