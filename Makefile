@@ -21,7 +21,7 @@ CLOSEST := $(foreach v,$(UNKNOWN_VARS),$(shell $(PY) -c 'import difflib, sys; m 
 $(error unknown variable $(strip $(UNKNOWN_VARS) $(CLOSEST)): make takes $(KNOWN_VARS) (make help says what each does))
 endif
 
-.PHONY: bench-ablation setup test test-fast train demos mlflow-ui mlflow-ui-stop mlflow-server mlflow-server-stop bench bench-solve bench-caher bench-caher-bc bench-algos clean \
+.PHONY: bench-ablation setup test test-fast test-slurm train demos mlflow-ui mlflow-ui-stop mlflow-server mlflow-server-stop bench bench-solve bench-caher bench-caher-bc bench-algos clean \
 	reproduce-table1 reproduce-table2 sweep-demos sweep-ratio sweep-lambda reproduce-all report tune
 
 setup: $(STAMP)
@@ -34,8 +34,9 @@ help:
 	  "" \
 	  "Start here:" \
 	  "  setup                build .venv: torch==2.13.0 (a CPU wheel), then caher and its test tools" \
-	  "  test                 the test suite" \
+	  "  test                 the test suite, less the SLURM tests (test-slurm)" \
 	  "  test-fast            its fast part (pytest -m fast: no training runs), a few minutes" \
+	  "  test-slurm           caher-sweep through a one-node SLURM cluster started here (tests/cluster; root, Debian's slurm packages)" \
 	  "  reproduce-table1     Table 1 and Figures 2-3 (sweep table1), then its report; PROFILE=smoke first" \
 	  "  report               tables, figures and index.html of PROFILE into reports/out/PROFILE/" \
 	  "  mlflow-ui            the MLflow UI on http://127.0.0.1:5000 (store $(MLFLOW_STORE)), in the background" \
@@ -93,12 +94,18 @@ $(STAMP): pyproject.toml Makefile
 	@echo "rendering clips (caher-report render, caher-report clips) needs the system package libosmesa6 (apt-get install libosmesa6), EGL or a display"
 	touch $(STAMP)
 
+# The SLURM tests are a step of their own (make test-slurm, .ci/run); the load test runs by hand (pytest -m load).
 test: setup
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -m "not slurm"
 
 # The tests marked fast (pyproject.toml): every module's pure parts, no training run.
 test-fast: setup
 	$(BIN)/python -m pytest -q -m fast
+
+# caher-sweep launcher=slurm through a real one-node SLURM cluster (tests/cluster/slurm-up, started and stopped by
+# the tests), with the PostgreSQL-backed tracking server as the store; skipped where the packages are missing.
+test-slurm: setup
+	$(BIN)/python -m pytest -q -m slurm tests/cluster
 
 # One default run: TD3 + CAHER on FetchPush-v4 (see README for overrides).
 train: setup

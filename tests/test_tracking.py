@@ -84,3 +84,30 @@ def test_artifact_names_cannot_leave_the_artifact_folder(tmp_path, monkeypatch):
     tr.end()
     assert len(list((tmp_path / "mlruns").rglob("epoch_0001.npz"))) == 1
     assert not (tmp_path / "x.npz.copy").exists() and len(list(tmp_path.parent.glob("x.npz"))) == 0
+
+
+def test_an_end_the_store_did_not_take_waits_in_the_spool_until_the_run_is_resumed(tmp_path):
+    """The store took every metric but not the run's end: the spool still holds a record (so caher-sweep resumes
+    the finished run), and the resumed run clears it and ends its MLflow run itself."""
+    from caher.tracking import Spool
+
+    uri = f"sqlite:///{tmp_path}/s.db"
+    tr = Tracker(True, uri, "end-waits", spool_dir=tmp_path / "run")
+    run_id = tr.start(run_name="r")
+    tr.log_metrics({"m": 1.0}, step=1)
+    real = tr.client.set_terminated
+
+    def refused(*a, **k):
+        raise ConnectionError("Connection refused")
+
+    tr.client.set_terminated = refused
+    tr.end()  # warns, no exception
+    spool = Spool(tmp_path / "run" / "mlflow-spool")
+    assert [r["kind"] for r in spool.pending()] == ["end"]
+    assert tr.client.get_run(run_id).info.status == "RUNNING"
+    tr.client.set_terminated = real
+    tr2 = Tracker(True, uri, "end-waits", spool_dir=tmp_path / "run")
+    assert tr2.start(run_id=run_id) == run_id and not spool.dir.exists()
+    tr2.end()
+    assert tr2.client.get_run(run_id).info.status == "FINISHED"
+    assert [m.step for m in tr2.client.get_metric_history(run_id, "m")] == [1]
