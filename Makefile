@@ -57,11 +57,12 @@ help:
 	  "    smoke             1 x 1, 2 episodes an epoch: the plumbing; 1.2 min measured" \
 	  "    quick             3 x 6: the ordering of the methods; 76 min measured (56 min estimate)" \
 	  "    verdicts          5 x 12 / 15: every grid at 5 seeds, the README's results; 3.5 h estimate (all grids 20 h measured)" \
+	  "    plateau           5 x 30 / 40: Tables 1-2's demo methods to their plateau; 9.0 h estimate" \
 	  "    speed             5 x 12 / 15, success read 5 times an epoch: the speed claims; 4.3 h estimate" \
 	  "    long              3 x 50, Push only: the baselines without demos; 3.8 h estimate" \
 	  "    curves            3 x 10 / 20, one update per step: learning curves; 82.7 min measured with ARGS=only=td3_caher" \
 	  "    curves_k3         3 x 10, bf16, seeds stacked; 60 min estimate with ARGS=only=td3_caher (needs bf16 units)" \
-	  "    paper             5 x 50 / 100: the paper's scale, for a cluster; 1.6 days estimate" \
+	  "    paper             5 x 50 / 100: the paper's scale, for a cluster; Table 1 23.1 h estimate" \
 	  "  and with caher-sweep ... defs_dir=experiments/presets_screen (docs/presets.md), estimates for their own grids:" \
 	  "    screen            3 x 20 PickAndPlace: td3_caher preset screening (caher-sweep screen); 2.8 h estimate" \
 	  "    screen5           5 x 30 PickAndPlace: updates per cycle x target schedule (caher-sweep screen5); 3.5 h estimate" \

@@ -134,7 +134,18 @@ def yaml_path(kind: str, name: str) -> Path:
 
 
 def load_yaml(kind: str, name: str) -> dict:
-    return yaml.safe_load(yaml_path(kind, name).read_text())
+    """An experiment's or a profile's YAML; a profile is checked against its typed schema (experiments.profiles),
+    so that a typo in one fails here, in one line."""
+    path = yaml_path(kind, name)
+    d = yaml.safe_load(path.read_text())
+    if kind == "profile":
+        from experiments.profiles import ProfileError, from_dict
+
+        try:
+            from_dict(d or {}, str(path))
+        except ProfileError as e:
+            raise SweepError(str(e)) from None
+    return d
 
 
 # -- the grid ----------------------------------------------------------------------------------

@@ -221,6 +221,19 @@ def best_smoothed(c: Curves) -> float:
     return float(c.smooth.mean(axis=0).max())
 
 
+def plateau_slope(c: Curves, cfg: StatsConfig, last: int = 5) -> tuple[float, float, float]:
+    """(aggregate, lo, hi) over seeds of each seed's least-squares slope of raw success per epoch over its last
+    ``last`` epochs (reports.stats.one_sample's interval): "at plateau" as a measured statement, an interval
+    around 0 rather than a curve that looks flat."""
+    e = min(last, c.raw.shape[1])
+    if e < 2:
+        nan = float("nan")
+        return nan, nan, nan
+    x = np.arange(e, dtype=float) - (e - 1) / 2
+    slopes = (c.raw[:, -e:] * x).sum(axis=1) / (x * x).sum()
+    return one_sample(slopes, cfg)
+
+
 def still_rising(c: Curves) -> bool:
     """The seed-mean smoothed curve peaks at its last epoch: its best is a lower bound of the level the runs
     would reach, not a plateau."""

@@ -14,7 +14,7 @@ import pandas as pd
 from . import floor as floor_lib
 from . import paper
 from .paper import LABEL, MAKE_TARGET, TASK_LABEL, TASKS
-from .stats import (Curves, StatsConfig, aggregate, aggregate_name, best_smoothed, still_rising, curves, difference, final, one_sample,
+from .stats import (Curves, StatsConfig, aggregate, aggregate_name, best_smoothed, plateau_slope, still_rising, curves, difference, final, one_sample,
                     per_seed, seed_range)
 
 def in_checkout() -> bool:
@@ -229,6 +229,7 @@ def summary(c: Curves, task: str, ctx: Context) -> dict:
     out = {"seeds": c.n, "epochs": int(c.epochs[-1]), "eval_episodes": c.eval_episodes,
            "aggregate": aggregate_name(c.n, cfg), "best_ema": best_smoothed(c),
            "best_ema_still_rising": still_rising(c)}
+    out["slope_last5"], out["slope_last5_lo"], out["slope_last5_hi"] = plateau_slope(c, cfg)
     for k in ("best_raw", "final", "auc"):
         x = q[k].to_numpy(float)
         out[k], (out[f"{k}_min"], out[f"{k}_max"]) = aggregate(x, cfg), seed_range(x)
@@ -316,6 +317,18 @@ def _agg_header(ns, cfg: StatsConfig) -> str:
     return "mean" if names == {"mean"} else "IQM" if names == {"IQM"} else "mean / IQM"
 
 
+SLOPE_HEADER = "slope of success per epoch, last 5 epochs [95 % interval]"
+
+
+def slope_cell(s: dict) -> str:
+    """The seeds' slope of success over the last 5 epochs with its interval: at plateau where it holds 0."""
+    d, lo, hi = s.get("slope_last5"), s.get("slope_last5_lo"), s.get("slope_last5_hi")
+    if d is None or not np.isfinite(d):
+        return "–"
+    f = "{:+.3f}"
+    return f"{_num(d, f)} [{_num(lo, f)}, {_num(hi, f)}]"
+
+
 def ema_cell(s: dict) -> str:
     """The best of the seed-mean smoothed curve, marked where that curve peaks at its last epoch."""
     return _num(s["best_ema"]) + (" (still rising)" if s.get("best_ema_still_rising") else "")
@@ -387,12 +400,12 @@ def method_table(df: pd.DataFrame, table: str, ctx: Context) -> tuple[Table, dic
                 q = per_seed(c, cfg)
                 ch = ctx.chance(c, task)
                 steps, minutes = time_cells(q, c, ch, cfg)
-                cells = [ema_cell(s), agg_cell(q["best_raw"], cfg), agg_cell(q["final"], cfg), chance_cell(ch),
-                         steps, minutes, f"{s['seeds']} × {s['epochs']}"]
+                cells = [ema_cell(s), agg_cell(q["best_raw"], cfg), agg_cell(q["final"], cfg), slope_cell(s),
+                         chance_cell(ch), steps, minutes, f"{s['seeds']} × {s['epochs']}"]
             else:
-                cells = ["–"] * 6 + ["no runs"]
-            heads = [f"{ema_header(cfg)}", f"best raw, {agg} (range)", f"final, {agg} (range)", "vs chance floor",
-                     f"env steps to {th}", f"minutes to {th}", "seeds × epochs"]
+                cells = ["–"] * 7 + ["no runs"]
+            heads = [f"{ema_header(cfg)}", f"best raw, {agg} (range)", f"final, {agg} (range)", SLOPE_HEADER,
+                     "vs chance floor", f"env steps to {th}", f"minutes to {th}", "seeds × epochs"]
             shown.update({f"{T}: {h}": v for h, v in zip(heads, cells)})
             shown[f"{T}: paper: best, minutes"] = f"{_num(p[0])}, {_num(p[1], '{:.0f}')}"
         num_rows.append(num)
@@ -403,7 +416,8 @@ def method_table(df: pd.DataFrame, table: str, ctx: Context) -> tuple[Table, dic
     for task in TASKS:
         T, f = TASK_LABEL[task], fshown[task]
         row.update({f"{T}: {ema_header(cfg)}": "–", f"{T}: best raw, {agg} (range)": f.get("best_raw", "–"),
-                    f"{T}: final, {agg} (range)": f.get("final", "–"), f"{T}: vs chance floor": "–",
+                    f"{T}: final, {agg} (range)": f.get("final", "–"), f"{T}: {SLOPE_HEADER}": "–",
+                    f"{T}: vs chance floor": "–",
                     f"{T}: env steps to {th}": "–", f"{T}: minutes to {th}": "–", f"{T}: seeds × epochs": "–",
                     f"{T}: paper: best, minutes": "–"})
     shown_rows.append(row)

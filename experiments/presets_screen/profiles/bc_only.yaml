@@ -16,3 +16,5 @@ stacked_epoch_cost: 0.9
 probe_ref: {update_ms: 16.0, step_ms: 1.3, cpu: "AMD EPYC, 2 cores, kernels AVX2, bf16 units: none"}
 update_share: {default: 0.79, ddpg: 0.78, ddpg_her: 0.76, ddpgfd: 0.82, gail: 0.34}
 start_s: 10
+departs:
+  train.updates_per_cycle: "behaviour cloning alone: no GAIL update at all"

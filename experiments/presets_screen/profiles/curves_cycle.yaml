@@ -17,3 +17,5 @@ stacked_epoch_cost: 0.9
 probe_ref: {update_ms: 16.0, step_ms: 1.3, cpu: "AMD EPYC, 2 cores, kernels AVX2, bf16 units: none"}
 update_share: {default: 0.85}
 start_s: 10
+departs:
+  train.updates_per_cycle: "the target-schedule screen as it ran (reports/results/curves_cycle), at the trainer's default 100"

@@ -14,3 +14,5 @@ stacked_epoch_cost: 0.9
 probe_ref: {update_ms: 16.0, step_ms: 1.3, cpu: "AMD EPYC, 2 cores, kernels AVX2, bf16 units: none"}
 update_share: {default: 0.77}
 start_s: 10
+departs:
+  train.updates_per_cycle: "updates per cycle is the axis this screen varies, set by each preset"

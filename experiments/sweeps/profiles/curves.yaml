@@ -18,3 +18,5 @@ stacked_epoch_cost: 0.9
 probe_ref: {update_ms: 16.0, step_ms: 1.3, cpu: "AMD EPYC, 2 cores, kernels AVX2, bf16 units: none"}
 update_share: {default: 0.85}
 start_s: 10
+departs:
+  train.updates_per_cycle: "the docs' learning-curve protocol as it ran (100 updates per cycle, the trainer's default), kept so that reports/results/curves rebuilds"

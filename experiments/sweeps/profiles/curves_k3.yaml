@@ -16,3 +16,5 @@ stacked_epoch_cost: 0.8
 # The CPU epoch_s was measured on (no speed probe recorded there, so the plan does not scale it).
 probe_ref: {cpu: "a 2-core x86-64 VM with AVX-512 and AMX-BF16"}
 start_s: 10
+departs:
+  train.updates_per_cycle: "the stacked-seeds curves as they ran (reports/results/curves_k3), at the trainer's default 100"

@@ -15,3 +15,5 @@ overrides:
 epoch_s: {default: 2}
 probe_ref: {cpu: "AMD EPYC, 2 cores, kernels AVX2, bf16 units: none"}
 start_s: 12
+departs:
+  train.updates_per_cycle: "a CI-sized check of every code path (5 updates a cycle), not a learning run"
