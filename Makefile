@@ -204,7 +204,7 @@ bench-solve: setup
 	$(BIN)/python benchmarks/train_curve.py algo=td3_caher task=push train.epochs=20 $(SOLVE) --stop-at 0.9
 	$(BIN)/python benchmarks/train_curve.py algo=td3_caher task=pick_and_place train.epochs=30 $(SOLVE) --stop-at 0.9
 
-# The method's learning curves (issue 4): 100 eval episodes per epoch, one seed.
+# The method's learning curves: 100 eval episodes per epoch, one seed.
 bench-caher: setup
 	$(BIN)/python benchmarks/train_curve.py algo=td3_caher task=push train.epochs=10 train.eval_episodes=100
 	$(BIN)/python benchmarks/train_curve.py algo=td3_caher task=pick_and_place train.epochs=20 train.eval_episodes=100

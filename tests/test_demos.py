@@ -1,4 +1,4 @@
-"""Scripted experts, the demo dataset format and the ``caher-demos`` CLI (issue 3)."""
+"""Scripted experts, the demo dataset format and the ``caher-demos`` CLI."""
 
 from __future__ import annotations
 
