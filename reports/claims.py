@@ -81,6 +81,8 @@ class Part:
     steps_to: float = float("nan")  # speed: the typical crossing, env steps
     labels: tuple[str, str] = ("", "")
     cells: tuple[str, str] = ("", "")  # the sides' grid cells (the seeds a decision would add go there)
+    # speed: for each side with seeds short of the threshold, what budget it would take (budget_needed)
+    short_budget: tuple[str, ...] = ()
     needs: str = ""  # reports.power: the seeds that would decide it (filled by decide_lines)
 
     def answer_text(self) -> str:
@@ -210,6 +212,27 @@ def stability(c: Curves, epochs: int = STABILITY_EPOCHS) -> np.ndarray:
     return last.var(axis=1, ddof=1) - p * (1 - p) / e
 
 
+def budget_needed(label: str, c: Curves, cfg) -> str:
+    """What a side whose seeds fall short of the threshold would need: env steps to it extrapolated from its
+    seeds' slope of success over their last 5 epochs (reports.stats.plateau_slope), or why no rate extrapolates."""
+    from .stats import aggregate, plateau_slope
+
+    steps = float(np.nanmean(c.env_steps[:, -1]))
+    per_epoch = steps / len(c.epochs)
+    level = aggregate(final(c.raw, cfg.final_window), cfg)
+    slope, lo, _ = plateau_slope(c, cfg)
+    minutes = _seed_minutes(c)
+    if not (np.isfinite(lo) and lo > 0):
+        return (f"{label}: success {level:.2f} after {_steps(steps)} env steps and not shown rising over its last 5 "
+                f"epochs (slope {slope:+.3f} [{lo:+.3f}, …] an epoch): no rate to extrapolate a budget from")
+    at_end = level + slope * (min(cfg.final_window, len(c.epochs)) - 1) / 2  # the final window's mean sits mid-window
+    more = max(0.0, (cfg.threshold - at_end) / slope) * per_epoch
+    total = steps + more
+    return (f"{label}: success {level:.2f} after {_steps(steps)} env steps, rising {slope:+.3f} an epoch: about "
+            f"{_steps(total)} env steps to {cfg.threshold:g} at that rate (about {minutes * total / steps / 60:.1f} "
+            f"process hours a seed here; an extrapolation)")
+
+
 def _pooled_sd(xa: np.ndarray, xb: np.ndarray) -> float:
     xa, xb = xa[np.isfinite(xa)], xb[np.isfinite(xb)]
     dof = len(xa) + len(xb) - 2
@@ -269,6 +292,8 @@ def compare(ctx: Context, a: Side, b: Side, q: str, kind: str, threshold: float,
         ba, bb = qa["steps_before"].to_numpy(float), qb["steps_before"].to_numpy(float)
         short = [f"{s.label}: {int(np.isnan(x).sum())} of {len(x)} seeds short of success {cfg.threshold:g}, "
                  "read as crossing after their last reading" for s, x in ((a, xa), (b, xb)) if np.isnan(x).any()]
+        base["short_budget"] = tuple(budget_needed(s.label, c, cfg) for s, c, x in ((a, ca, xa), (b, cb, xb))
+                                     if np.isnan(x).any())
         d, lo, hi = read_log_ratio(xa, ba, xb, bb, cfg)
         p_no = _p_no(kind, threshold, lambda t, side: log_ratio_p(xa, ba, xb, bb, t, side, cfg))
         with np.errstate(divide="ignore", invalid="ignore"):

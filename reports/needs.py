@@ -62,8 +62,8 @@ def part_need(p, held: bool = True) -> Need | None:
     if p.answer in (Answer.YES, Answer.NO_RUNS, Answer.NO_TABLE) or p.answer is Answer.NO and held:
         return None
     if p.answer is Answer.NOT_REACHED:
-        return Need(None, why=f"not decidable in this budget: {p.labels[0]} or {p.labels[1]} has seeds short of "
-                              f"success {p.cfg_threshold:g} ({p.budget}); a longer run decides it")
+        what = "; ".join(p.short_budget) or f"{p.labels[0]} or {p.labels[1]} has seeds short of success {p.cfg_threshold:g}"
+        return Need(None, why=f"not decidable in this budget ({p.budget}): {what}")
     best, whys = None, []
     for r in READINGS if p.quantity == "speed" else (1,):
         d = _design(p, r)

@@ -53,6 +53,25 @@ def test_decided_parts_need_nothing_and_a_claim_needs_its_worst_open_part():
     # a part pointing to "no" decides the claim alone, the cheaper way
     v = Verdict("w", "s", "st", "rule", [level_part(effect=0.1), level_part(effect=-0.3, sd=0.2)])
     assert needs.claim_need(v).seeds == needs.part_need(v.parts[1]).seeds
-    # not reached in the budget: no seed count decides it, and the line says a longer run would
+    # not reached in the budget: no seed count decides it, and the line says what budget would
     p = level_part(answer=Answer.NOT_REACHED)
-    assert needs.part_need(p).seeds is None and "longer run" in needs.line(needs.part_need(p))
+    p.short_budget = ("a: about 200 k env steps to 0.5",)
+    assert needs.part_need(p).seeds is None and "not decidable in this budget" in needs.line(needs.part_need(p))
+    assert "about 200 k env steps" in needs.line(needs.part_need(p))
+
+
+def test_a_budget_is_extrapolated_from_a_rising_rate_and_not_from_a_flat_one():
+    from reports.claims import budget_needed
+    from reports.stats import Curves, StatsConfig
+
+    epochs = np.arange(1, 11)
+
+    def group(rise):
+        raw = np.stack([0.05 + rise * epochs + 0.002 * s for s in range(5)])
+        return Curves(np.arange(5), epochs, raw, raw, np.tile(epochs * 5000.0, (5, 1)), np.tile(epochs * 60.0, (5, 1)),
+                      np.ones(5))
+
+    # about 0.254 at epoch 10 (50 k env steps), +0.02 an epoch: 12.3 epochs more, 0.5 at about 112 k
+    rising = budget_needed("x", group(0.02), StatsConfig())
+    assert "about 112 k env steps to 0.5" in rising, rising
+    assert "no rate to extrapolate" in budget_needed("x", group(0.0), StatsConfig())
