@@ -1,0 +1,12 @@
+# @package _global_
+# DDPGfD with the HER code's target schedule: polyak 0.95 (tau 0.05) once per cycle of updates (openai/baselines
+# her/her.py calls policy.update_target_net() after each cycle's n_batches; agent.target_update cycle, as ddpg and
+# ddpg_her) in place of the preset's tau 0.05 after every update. One cell of the DDPGfD screen
+# (ddpgfd_screen.yaml); everything else is ddpgfd's.
+defaults:
+  - ddpgfd
+  - _self_
+algo: ddpgfd_cycle
+agent:
+  target_update: cycle
+  tau: 0.05
