@@ -25,7 +25,10 @@ compact PPO (Schulman et al. 2017, arXiv:1707.06347) as its policy optimiser.
   own Adam (``agent.lr_critic``), policy with ``agent.lr_actor``. With ``target_kl`` > 0 the passes
   stop, before the minibatch step that would follow, once that minibatch's approximate KL to the
   rollout's policy exceeds ``1.5 * target_kl`` (the early stop of SB3's PPO ``target_kl`` and of
-  Spinning Up's PPO), a trust region in the spirit of the TRPO step GAIL was published with.
+  Spinning Up's PPO), a trust region in the spirit of the TRPO step GAIL was published with. The stop ends
+  the value's steps too, unless ``value_after_kl_stop`` (then the value goes on alone over the planned passes,
+  as Spinning Up's PPO trains its value for ``train_v_iters`` whatever the policy's early stop). With
+  ``bc_coef`` > 0 each policy step adds ``bc_coef`` times a behaviour-cloning loss on demo transitions.
 * **Inputs** are normalised by the core's ``Normalizer`` (observation and desired goal; see
   ``PPOAgent.update_normalizers`` for why no achieved goals), fitted on the
   demos at start and on each rollout *after* its PPO update, so the policy that collected a
@@ -42,7 +45,8 @@ value), ``disc_loss`` (logistic loss), ``disc_gp`` (gradient penalty, unweighted
 (on the demo + agent batches, before each D step), ``disc_expert`` and ``disc_agent`` (mean D on
 each), ``gail_reward`` (mean reward of the rollout), ``entropy``, ``approx_kl`` (before each
 minibatch step that ran), ``clip_frac``, ``ppo_frac`` (share of the planned minibatch steps that ran: 1
-without a KL stop), ``policy_std`` and, in the run's first iteration only, ``bc_mse_start`` and
+without a KL stop), ``value_frac`` (with ``value_after_kl_stop``: the same share for the value's steps),
+``bc_loss`` (with ``bc_coef`` > 0: the BC term, mean over the policy steps), ``policy_std`` and, in the run's first iteration only, ``bc_mse_start`` and
 ``bc_mse_end`` (the BC start's MSE to the demo actions before and after it, with ``bc_steps`` > 0)
 (all logged as ``train/<key>``).
 
@@ -94,6 +98,19 @@ bc_batch          128      demo transitions per BC step (OpenAI baselines' behav
                            ``optim_batch_size`` 128)
 bc_std            false    true: BC as baselines' behavior_clone does it, on a sampled action, so
                            it shrinks log sigma too; false: the mean alone
+value_after_kl_   false    true: once the KL stop ends the policy's minibatch steps, the value
+stop                       function goes on with its own minibatch steps over the rest of the
+                           planned passes (openai/spinningup ppo.py: the policy's ``train_pi_iters``
+                           stop early at the KL limit, the value's ``train_v_iters`` always run
+                           in full). false: the stop ends both, as SB3's PPO ``target_kl`` does
+                           (runs saved before the key existed)
+bc_coef           0.0      weight of a behaviour-cloning term kept in every PPO policy step:
+                           ``loss_pi + bc_coef * mean ||mu(x_d) - a_d||^2 / act_dim`` on
+                           ``bc_batch`` demo transitions drawn anew each step (the BC loss added to
+                           the policy-gradient loss, as Jena, Liu & Sycara's BC+GAIL, CoRL 2020,
+                           and DAPG, Rajeswaran et al. 2018, arXiv:1709.10087, do; both anneal
+                           the weight, here it is constant); 0 = off. It keeps a behaviour-cloning
+                           start (``bc_steps``) from being undone by the adversarial updates
 ================  =======  ==================================================================
 
 and in the preset ``agent.learner=ppo``, ``agent.lr_actor=agent.lr_critic=3e-4`` (PPO Table 3),
@@ -134,6 +151,8 @@ DEFAULTS = {
     "bc_steps": 0,
     "bc_batch": 128,
     "bc_std": False,
+    "value_after_kl_stop": False,
+    "bc_coef": 0.0,
 }
 
 EP_KEYS = ("observation", "achieved_goal", "desired_goal", "action", "raw_action")
@@ -233,9 +252,9 @@ class GAIL:
             if o[k] < 1:
                 raise ValueError(f"extra.{k}={o[k]} must be >= 1")
         if o["init_std"] <= 0 or o["clip"] <= 0 or min(o["grad_penalty"], o["disc_steps"], o["target_kl"],
-                                                       o["bc_steps"]) < 0:
+                                                       o["bc_steps"], o["bc_coef"]) < 0:
             raise ValueError("extra.init_std and extra.clip must be > 0, extra.grad_penalty, extra.disc_steps, "
-                             "extra.target_kl and extra.bc_steps >= 0")
+                             "extra.target_kl, extra.bc_steps and extra.bc_coef >= 0")
         if demos is None:
             raise ValueError("impl=gail imitates demonstrations: set demos.count (e.g. demos.count=2000) or demos.path")
         self.cfg, self.spec, self.device = cfg, spec, device
@@ -250,6 +269,8 @@ class GAIL:
         self.agent.update_normalizers(demos)
         self.bc_loss = (self.behaviour_clone(o["bc_steps"], o["bc_batch"], cfg.seed, o["bc_std"])
                         if o["bc_steps"] else None)
+        # the BC term's demo minibatches: a stream of its own, so the run's other draws are as without it
+        self.bc_rng = np.random.default_rng([cfg.seed, 11]) if o["bc_coef"] else None
         self.rollout_episodes = max(1, min(o["rollout_episodes"], cfg.train.episodes_per_epoch))
         self.buffer: list[dict[str, np.ndarray]] = []
         self._pending: list[np.ndarray] = []  # unclipped sampled actions of the rollout in progress
@@ -283,6 +304,15 @@ class GAIL:
             opt.step()
         with torch.no_grad():
             return before, float(F.mse_loss(ag.actor(x), a))
+
+    def bc_term(self) -> torch.Tensor:
+        """The behaviour-cloning term of a PPO policy step (``extra.bc_coef`` > 0): the mean's squared error to
+        the demo actions, ``mean ||mu(x_d) - a_d||^2 / act_dim`` (the loss of :meth:`behaviour_clone`), on
+        ``bc_batch`` demo transitions drawn from ``bc_rng``, with the current normalisers."""
+        ag, n = self.agent, min(self.opts["bc_batch"], len(self.demo_act))
+        j = self.bc_rng.integers(0, len(self.demo_act), n)
+        xd = ag.inputs(self.demo_obs[j], self.demo_goal[j])
+        return F.mse_loss(ag.actor(xd), torch.as_tensor(self.demo_act[j], device=self.device))
 
     # -- acting --------------------------------------------------------------------------------
     def collection_policy(self) -> None:
@@ -397,47 +427,63 @@ class GAIL:
         N, mb = E * T, min(o["minibatch"], E * T)
         params = [*ag.actor.parameters(), ag.log_std]
         planned, kl_stop = o["ppo_epochs"] * (N // mb), 1.5 * o["target_kl"]
-        steps, stopped = 0, False
+        value_on = o["value_after_kl_stop"]  # after the KL stop, the value's steps go on (Spinning Up's PPO)
+        steps, value_steps, stopped = 0, 0, False
         for _ in range(o["ppo_epochs"]):
-            if stopped:
+            if stopped and not value_on:
                 break
             perm = torch.as_tensor(self.rng.permutation(N), device=self.device)
             for s in range(0, N - mb + 1, mb):
                 i = perm[s:s + mb]
-                logp = gaussian_log_prob(a_raw[i], ag.actor(x[i]), ag.log_std)
-                with torch.no_grad():
-                    lr_ = logp.detach() - old_logp[i]
-                    kl = float(((lr_.exp() - 1) - lr_).mean())
-                if kl_stop and kl > kl_stop:
-                    stopped = True  # SB3 PPO.train: stop once approx_kl > 1.5 * target_kl, before this step
-                    break
-                ratio = (logp - old_logp[i]).exp()
-                A = adv[i]
-                A = (A - A.mean()) / (A.std() + 1e-8) if mb > 1 else A
-                pg = -torch.min(ratio * A, ratio.clamp(1 - o["clip"], 1 + o["clip"]) * A).mean()
-                entropy = (ag.log_std + 0.5 * math.log(2 * math.pi * math.e)).sum()
-                loss_pi = pg - o["entropy_coef"] * entropy
-                ag.actor_opt.zero_grad(set_to_none=True)
-                loss_pi.backward()
-                torch.nn.utils.clip_grad_norm_(params, o["max_grad_norm"])
-                ag.actor_opt.step()
+                if not stopped:
+                    logp = gaussian_log_prob(a_raw[i], ag.actor(x[i]), ag.log_std)
+                    with torch.no_grad():
+                        lr_ = logp.detach() - old_logp[i]
+                        kl = float(((lr_.exp() - 1) - lr_).mean())
+                    if kl_stop and kl > kl_stop:
+                        stopped = True  # SB3 PPO.train: stop once approx_kl > 1.5 * target_kl, before this step
+                        if not value_on:
+                            break
+                policy_step = not stopped
+                if policy_step:
+                    ratio = (logp - old_logp[i]).exp()
+                    A = adv[i]
+                    A = (A - A.mean()) / (A.std() + 1e-8) if mb > 1 else A
+                    pg = -torch.min(ratio * A, ratio.clamp(1 - o["clip"], 1 + o["clip"]) * A).mean()
+                    entropy = (ag.log_std + 0.5 * math.log(2 * math.pi * math.e)).sum()
+                    loss_pi = pg - o["entropy_coef"] * entropy
+                    if o["bc_coef"]:
+                        loss_bc = self.bc_term()
+                        loss_pi = loss_pi + o["bc_coef"] * loss_bc
+                    ag.actor_opt.zero_grad(set_to_none=True)
+                    loss_pi.backward()
+                    torch.nn.utils.clip_grad_norm_(params, o["max_grad_norm"])
+                    ag.actor_opt.step()
                 vpred = ag.value(x[i]).squeeze(-1)
                 loss_v = F.mse_loss(vpred, ret[i])
                 ag.value_opt.zero_grad(set_to_none=True)
                 loss_v.backward()
                 torch.nn.utils.clip_grad_norm_(ag.value.parameters(), o["max_grad_norm"])
                 ag.value_opt.step()
+                value_steps += 1
+                if not policy_step:  # a value step alone, after the KL stop
+                    add({"critic_loss": float(loss_v.detach())})
+                    continue
                 ag.updates += 1
                 steps += 1
                 add({"actor_loss": float(pg.detach()), "critic_loss": float(loss_v.detach()),
                      "q_mean": float(vpred.detach().mean()), "entropy": float(entropy.detach()), "approx_kl": kl,
                      "clip_frac": float(((ratio.detach() - 1).abs() > o["clip"]).float().mean())})
+                if o["bc_coef"]:
+                    add({"bc_loss": float(loss_bc.detach())})
         for b in self.buffer:
             ag.update_normalizers(b)
         self.buffer = []
         out = {k: float(np.mean(v)) for k, v in stats.items()}
         out["gail_reward"] = float(r.mean())
         out["ppo_frac"] = steps / planned
+        if value_on:
+            out["value_frac"] = value_steps / planned  # share of the planned value steps that ran: 1
         out["policy_std"] = float(ag.log_std.detach().exp().mean())
         if first and self.bc_loss is not None:  # the run's first PPO iteration: what the BC start did
             out["bc_mse_start"], out["bc_mse_end"] = self.bc_loss
@@ -457,13 +503,18 @@ class GAIL:
 
     def state_dict(self) -> dict:
         buf = {k: torch.from_numpy(np.concatenate([b[k] for b in self.buffer])) for k in EP_KEYS} if self.buffer else {}
-        return {"agent": self.agent.state_dict(), "rng": self.rng.bit_generator.state, "gen": self.gen.get_state(),
-                "buffer": buf}
+        d = {"agent": self.agent.state_dict(), "rng": self.rng.bit_generator.state, "gen": self.gen.get_state(),
+             "buffer": buf}
+        if self.bc_rng is not None:
+            d["bc_rng"] = self.bc_rng.bit_generator.state
+        return d
 
     def load_state_dict(self, d: dict) -> None:
         self.agent.load_state_dict(d["agent"])
         self.rng.bit_generator.state = d["rng"]
         self.gen.set_state(d["gen"])
+        if self.bc_rng is not None and "bc_rng" in d:
+            self.bc_rng.bit_generator.state = d["bc_rng"]
         self.buffer = [{k: v.numpy() for k, v in d["buffer"].items()}] if d.get("buffer") else []
         self._pending = []
 
