@@ -1,0 +1,112 @@
+"""The fair-baseline presets of experiments/presets_screen (DDPGfD's screen, gail_fair, ddpg_her_workers19): each
+differs from its base preset in the keys it names and nothing else, each screen plans under its profile, and the
+committed verdicts runs of every baseline keep their config digests (the new GAIL settings live in ``extra`` at
+defaults that leave a run's config as it was)."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import pytest
+
+from caher.identity import comparable, config_digest
+from experiments import sweep
+from experiments.train import compose
+
+ROOT = Path(__file__).resolve().parents[1]
+SCREEN = ROOT / "experiments" / "presets_screen"
+SEARCH = f"hydra.searchpath=[file://{SCREEN}]"
+COMMITTED = ROOT / "reports" / "results" / "verdicts"
+BASELINES = ("ddpg", "ddpg_her", "ddpgfd", "gail")
+
+
+def changed(algo: str, base: str) -> dict[str, object]:
+    """``{section.key: value}`` where preset ``algo`` differs from preset ``base`` (``algo`` itself left out)."""
+    a, b = (comparable(compose([SEARCH, f"algo={x}"])) for x in (algo, base))
+    out = {}
+    for sec in a:
+        if isinstance(a[sec], dict):
+            keys = set(a[sec]) | set(b[sec])
+            out.update({f"{sec}.{k}": a[sec].get(k) for k in keys if a[sec].get(k) != b[sec].get(k)})
+        elif sec != "algo" and a[sec] != b[sec]:
+            out[sec] = a[sec]
+    return out
+
+
+@pytest.mark.parametrize("algo, want", [
+    ("ddpgfd_tau005", {"agent.tau": 0.005}),
+    ("ddpgfd_cycle", {"agent.target_update": "cycle"}),  # tau 0.05 is the preset's already
+    ("ddpgfd_eps0", {"agent.random_eps": 0.0}),
+])
+def test_each_ddpgfd_screen_preset_changes_its_one_setting(algo, want):
+    assert changed(algo, "ddpgfd") == want
+
+
+def test_ddpg_her_workers19_is_ddpg_her_with_19_workers_episodes_batch_and_buffer():
+    """The HER code's DEFAULT_PARAMS per worker (rollout_batch_size 2, batch_size 256, buffer_size 1e6) times 19,
+    n_batches 40 steps a cycle, and its epoch of 50 cycles."""
+    n = 19
+    assert changed("ddpg_her_workers19", "ddpg_her") == {
+        "agent.batch_size": n * 256, "replay.capacity": n * 1_000_000, "train.n_envs": n * 2,
+        "train.episodes_per_epoch": 50 * n * 2, "train.updates_per_cycle": 40}
+    from caher.trainer import cycle_sizes
+
+    cfg = compose([SEARCH, "algo=ddpg_her_workers19"])
+    assert cycle_sizes(cfg.train) == [n * 2] * 50
+
+
+def test_gail_fair_changes_only_gail_settings():
+    assert changed("gail_fair", "gail") == {"extra.disc_steps": 2, "extra.value_after_kl_stop": True,
+                                            "extra.bc_steps": 10000, "extra.bc_coef": 1.0}
+
+
+def committed_digests() -> dict[tuple[str, int], str]:
+    out = {}
+    for f in sorted(COMMITTED.glob("*/runs.csv")):
+        with f.open() as fh:
+            for row in csv.DictReader(fh):
+                out[(row["cell"], int(row["seed"]))] = row["config_digest"]
+    return out
+
+
+def test_the_committed_baseline_runs_keep_their_config_digests(tmp_path):
+    """Every committed verdicts run of ddpg, ddpg_her, DDPGfD and GAIL is, composed today, the run it was."""
+    want = committed_digests()
+    runs = [r for r in sweep.plan_runs(["table1", "table2"], "verdicts", tmp_path) if r.algo in BASELINES]
+    checked = 0
+    for r in runs:
+        if (r.cell, r.seed) in want:
+            assert config_digest(r.config()) == want[(r.cell, r.seed)], r.key
+            checked += 1
+    assert checked >= 5 * 10, checked  # both tables' baseline cells, 5 seeds each
+
+
+@pytest.fixture
+def screen_dir(monkeypatch):
+    monkeypatch.setattr(sweep, "HERE", SCREEN)
+
+
+def test_the_ddpgfd_screen_plans_its_four_cells_and_counts_the_committed_preset_cell(screen_dir, tmp_path):
+    runs = sweep.plan_runs(["ddpgfd_screen"], "verdicts", tmp_path)
+    cells = sorted({r.cell for r in runs})
+    assert cells == sorted(f"{a}/pick_and_place/low/n2000/r1:1/l0"
+                           for a in ("ddpgfd", "ddpgfd_tau005", "ddpgfd_cycle", "ddpgfd_eps0"))
+    assert len(runs) == 20 and {r.epochs for r in runs} == {15}
+    want = committed_digests()
+    base = [r for r in runs if r.algo == "ddpgfd"]
+    assert all(config_digest(r.config()) == want[(r.cell, r.seed)] for r in base)
+
+
+def test_gail_fair_runs_to_2m_env_steps_on_push_with_3_seeds(screen_dir, tmp_path):
+    runs = sweep.plan_runs(["gail_fair"], "gail_fair", tmp_path)
+    assert sorted(r.seed for r in runs) == [0, 1, 2] and {r.cell for r in runs} == {"gail_fair/push/high/n2000/r1:1/l0"}
+    cfg = runs[0].config()
+    assert cfg.train.epochs * cfg.train.episodes_per_epoch * cfg.task.max_episode_steps == 2_000_000
+
+
+def test_her_workers_plans_ddpg_her_workers19_on_push(screen_dir, tmp_path):
+    runs = sweep.plan_runs(["her_workers"], "her_workers", tmp_path)
+    assert {r.cell for r in runs} == {"ddpg_her_workers19/push/none/n0/r-/l1"} and len(runs) == 3
+    cfg = runs[0].config()
+    assert (cfg.train.n_envs, cfg.agent.batch_size, cfg.train.updates_per_cycle) == (38, 4864, 40)
