@@ -1,7 +1,7 @@
 # DDPG+HER as the HER code ran it (ddpg_her_workers19: 19 workers' 38 episodes a cycle, 40 steps of a 4864-transition
 # batch, a 19 M-transition buffer) on Push, 3 seeds x 10 of the HER code's epochs (50 cycles x 38 episodes = 1900
-# episodes, 95 k env steps an epoch; 950 k env steps a seed). Plappert et al. (2018) report Push near 0.9 by about
-# epoch 9 with 19 workers (../shared/REFERENCE.md), so 10 epochs reach the env steps to 0.5 if it learns as theirs.
+# episodes, 95 k env steps an epoch; 950 k env steps a seed). With 19 workers the HER code's Push reaches 0.89 at
+# epoch 9 (../shared/REFERENCE.md), so 10 epochs reach the env steps to 0.5 if it learns as the HER code did.
 # One process a seed. 100 eval episodes an epoch (5 % of an epoch's episodes; the HER code tests 380).
 # Seconds per epoch: 720, from 5 of an epoch's 50 cycles timed for seed 0 on Push (72 s: 13 s collecting 9500 env
 # steps, 58 s for 200 updates of 4864, 1 torch thread) on the 2-core AMD EPYC (AVX2) with two other training runs on
