@@ -70,6 +70,8 @@ help:
 	  "    bc_only           3 x 1 Push: GAIL's behaviour-cloning start alone (baselines only=gail); 38 s estimate" \
 	  "    long_gail_bc      3 x 50 Push: GAIL from a BC start (baselines only=gail); 19 min estimate" \
 	  "    long_gail_bcstd   3 x 30 Push: GAIL from baselines' BC start (baselines only=gail); 12 min estimate" \
+	  "    gail_fair         3 x 400 Push: GAIL without its handicaps, to 2 M env steps (gail_fair); 1.5 h estimate" \
+	  "    her_workers       3 x 10 Push: DDPG+HER with 19 workers' episodes (her_workers); 3.0 h estimate" \
 	  "" \
 	  "More:" \
 	  "  train                one caher-train run: make train ARGS='algo=td3_caher task=push'" \
