@@ -27,7 +27,7 @@ import pandas as pd
 
 from .paper import LABEL, OURS, PAPER_DEMO_SUCCESS, TASK_LABEL, TASKS
 from .stats import (NO, UNSURE, YES, Answer, Curves, common, difference, difference_method, final, holm, judge,
-                    log_ratio_p, one_sample, p_beyond, per_seed, read_log_ratio)
+                    log_ratio_p, p_beyond, per_seed, read_log_ratio)
 from .tables import AT_CHANCE_MARGIN, Context, _signed, _steps
 
 # "Alike" in speed: the ratio of env steps to the threshold within 1/1.25 .. 1.25. Table 1's "almost the same

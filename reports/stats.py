@@ -223,7 +223,7 @@ def best_smoothed(c: Curves) -> float:
 
 def plateau_slope(c: Curves, cfg: StatsConfig, last: int = 5) -> tuple[float, float, float]:
     """(aggregate, lo, hi) over seeds of each seed's least-squares slope of raw success per epoch over its last
-    ``last`` epochs (reports.stats.one_sample's interval): "at plateau" as a measured statement, an interval
+    ``last`` epochs (:func:`interval`): "at plateau" as a measured statement, an interval
     around 0 rather than a curve that looks flat."""
     e = min(last, c.raw.shape[1])
     if e < 2:
@@ -231,7 +231,7 @@ def plateau_slope(c: Curves, cfg: StatsConfig, last: int = 5) -> tuple[float, fl
         return nan, nan, nan
     x = np.arange(e, dtype=float) - (e - 1) / 2
     slopes = (c.raw[:, -e:] * x).sum(axis=1) / (x * x).sum()
-    return one_sample(slopes, cfg)
+    return interval(slopes, cfg)
 
 
 def still_rising(c: Curves) -> bool:
@@ -266,20 +266,22 @@ def seed_range(x) -> tuple[float, float]:
 
 
 def interval(x, cfg: StatsConfig) -> tuple[float, float, float]:
-    """(aggregate, lo, hi) for one group: Student's t interval of the mean below ``iqm_from`` seeds, the
-    Tukey-McLaughlin trimmed t interval of the IQM (``scipy.stats.mstats.trimmed_mean_ci``) from it up. For
-    continuous per-seed quantities (the object's jerk, path ratios); success rates near 0 or 1 are compared
-    with ``difference`` instead, whose coverage holds there. NaN interval with one seed; a point with no spread."""
+    """(aggregate, lo, hi) for one group of per-seed values (a continuous quantity such as the object's jerk, or
+    paired differences such as final − floor): Student's t interval of the mean below ``iqm_from`` seeds, the
+    Tukey-McLaughlin trimmed t interval of the IQM (``scipy.stats.mstats.trimmed_mean_ci``) from it up, Student's
+    on the raw values where the trimmed values tie but the raw ones do not. NaN interval with one seed; a point
+    only where every value is the same."""
     x = np.asarray(x, float)
     p = aggregate(x, cfg)
     if len(x) < 2:
         return p, float("nan"), float("nan")
     if np.ptp(x) == 0:
         return p, p, p
+    trim = _trim(len(x), cfg)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        if len(x) >= cfg.iqm_from:
-            lo, hi = stats.mstats.trimmed_mean_ci(x, limits=(0.25, 0.25), alpha=1 - cfg.ci)
+        if trim > 0 and _spread(x, trim):
+            lo, hi = stats.mstats.trimmed_mean_ci(x, limits=(trim, trim), alpha=1 - cfg.ci)
         else:
             ci = stats.ttest_1samp(x, 0.0).confidence_interval(cfg.ci)
             lo, hi = ci.low, ci.high
@@ -371,27 +373,6 @@ def p_beyond(x, y, shift: float, side: str, cfg: StatsConfig) -> float:
         return 0.0 if (d < 0 if side == "below" else d > 0) else 1.0
     p = float((yuen if method == "yuen" else raw).pvalue)
     return p if np.isfinite(p) else 1.0
-
-
-def one_sample(d, cfg: StatsConfig) -> tuple[float, float, float]:
-    """(aggregate, lo, hi) of paired differences ``d`` (one per seed): the t interval of the mean below
-    ``iqm_from`` seeds, the Tukey-McLaughlin trimmed interval from it up, the t interval of the raw values where
-    the trimmed values are all equal but the raw ones are not; a point only where every difference is the same."""
-    d = np.asarray(d, float)
-    p = aggregate(d, cfg)
-    if len(d) < 2:
-        return p, float("nan"), float("nan")
-    if np.ptp(d) == 0:
-        return p, p, p
-    trim = _trim(len(d), cfg)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        if trim > 0 and _spread(d, trim):
-            lo, hi = stats.mstats.trimmed_mean_ci(d, limits=(trim, trim), alpha=1 - cfg.ci)
-        else:
-            ci = stats.ttest_1samp(d, 0.0).confidence_interval(cfg.ci)
-            lo, hi = ci.low, ci.high
-    return p, float(lo), float(hi)
 
 
 def read_log_ratio(a_to, a_before, b_to, b_before, cfg: StatsConfig) -> tuple[float, float, float]:

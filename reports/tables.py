@@ -14,8 +14,8 @@ import pandas as pd
 from . import floor as floor_lib
 from . import paper
 from .paper import LABEL, MAKE_TARGET, TASK_LABEL, TASKS
-from .stats import (Curves, StatsConfig, aggregate, aggregate_name, best_smoothed, plateau_slope, still_rising, curves, difference, final, one_sample,
-                    per_seed, seed_range)
+from .stats import (Curves, StatsConfig, aggregate, aggregate_name, best_smoothed, curves, difference, final, interval,
+                    per_seed, plateau_slope, seed_range, still_rising)
 
 def in_checkout() -> bool:
     """The folder the command runs in is a caher checkout (its Makefile has the reproduce targets)."""
@@ -134,13 +134,13 @@ class Context:
 
     def chance(self, c: Curves, task: str) -> Chance:
         """Each seed's final success minus the floor's final success on the same seed's eval episodes, paired
-        (reports.stats.one_sample): above chance when the interval lies wholly above 0, at chance when it lies
+        (reports.stats.interval): above chance when the interval lies wholly above 0, at chance when it lies
         inside ±AT_CHANCE_MARGIN, else not shown above chance (one seed: unknown)."""
         raw, source = self.floor_raw(c, task)
         if raw is None:
             return Chance("no floor")
         f = final(raw, self.cfg.final_window)
-        d, lo, hi = one_sample(final(c.raw, self.cfg.final_window) - f, self.cfg)
+        d, lo, hi = interval(final(c.raw, self.cfg.final_window) - f, self.cfg)
         state = ("unknown" if not np.isfinite(lo) else "above chance" if lo > 0 else
                  "at chance" if -AT_CHANCE_MARGIN < lo and hi < AT_CHANCE_MARGIN else "not shown above chance")
         return Chance(state, d, lo, hi, aggregate(f, self.cfg), source)

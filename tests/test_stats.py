@@ -232,8 +232,8 @@ def test_one_sided_p_values_agree_with_the_interval():
 
 @pytest.mark.fast
 def test_paired_floor_interval_is_exact_where_every_seed_sits_on_the_floor():
-    assert stats.one_sample([0.0] * 5, CFG) == (0.0, 0.0, 0.0)
-    p, lo, hi = stats.one_sample([0, 0, 0, 0, 0.05], CFG)  # trimmed values tie: the raw t interval
+    assert stats.interval([0.0] * 5, CFG) == (0.0, 0.0, 0.0)
+    p, lo, hi = stats.interval([0, 0, 0, 0, 0.05], CFG)  # trimmed values tie: the raw t interval
     assert lo < 0 < hi
 
 
