@@ -92,7 +92,9 @@ $(STAMP): pyproject.toml Makefile
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
 	$(BIN)/python -m pip install -q $(TORCH)
-	$(BIN)/python -m pip install -q -e ".[test]"
+	# setuptools' editable build warns (a UserWarning) that a folder named like the package may shadow it: this
+	# checkout is that folder, on purpose; the warning is dropped at its source, the build backend's process
+	PYTHONWARNINGS=ignore::UserWarning $(BIN)/python -m pip install -q -e ".[test]"
 	$(BIN)/python -c "import torch, mujoco, gymnasium_robotics, sklearn, hydra, mlflow; assert mujoco.__version__ == '3.11.0', mujoco.__version__"
 	@echo "rendering clips (caher-report render, caher-report clips) needs the system package libosmesa6 (apt-get install libosmesa6), EGL or a display"
 	touch $(STAMP)
@@ -192,7 +194,7 @@ tune: setup
 # Speed: env steps/s, update ceiling vs ours, SB3 side by side, epoch split (SB3 is a bench-only extra).
 BENCH_STAMP := $(VENV)/.bench-stamp
 $(BENCH_STAMP): $(STAMP)
-	$(BIN)/python -m pip install -q -e ".[bench]"
+	PYTHONWARNINGS=ignore::UserWarning $(BIN)/python -m pip install -q -e ".[bench]"
 	touch $(BENCH_STAMP)
 
 bench: setup $(BENCH_STAMP)

@@ -1100,11 +1100,6 @@ def run_sweep(argv: list[str]) -> list[dict]:
 
 def main() -> None:
     argv = sys.argv[1:]
-    if argv and argv[0] == "decide":  # seeds added where they decide the claims (experiments/decide.py)
-        from experiments.decide import main as decide
-
-        decide(argv[1:])
-        return
     if not argv or wants_help(argv):
         defs = next((a.partition("=")[2] for a in argv if a.startswith("defs_dir=")), "")
         global HERE

@@ -44,7 +44,7 @@ SKIPPED = "skipped"
 def read_side(args: list[str], label: str) -> tuple[pd.DataFrame, list[Path]]:
     """The finished runs of the CSVs (a folder: every runs.csv under it, as ``build --from`` reads them), and
     the files read. A file that is no table is named in one line."""
-    from .cli import csv_files, read_union
+    from .gather import csv_files, read_union
 
     paths = csv_files(args)
     try:

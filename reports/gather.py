@@ -199,3 +199,50 @@ def eval_states(uri: str, runs: dict[str, int]) -> dict[str, dict[str, np.ndarra
             with np.load(local) as z:
                 out[run_id] = {k: z[k] for k in z.files} | {"epoch": int(Path(path).stem.split("_")[-1])}
     return out
+
+
+def csv_files(args: list[str]) -> list[Path]:
+    """The CSVs named, a folder standing for every runs.csv under it."""
+    out = []
+    for a in args:
+        p = Path(a)
+        if p.is_dir():
+            found = sorted(p.rglob("runs.csv"))
+            if not found:
+                raise ReportError(f"no runs.csv under {a}: name a tidy CSV (caher-report export) or a results folder")
+            out += found
+        else:
+            out.append(p)
+    return out
+
+
+def read_union(paths: list[Path], finished: bool = False) -> tuple[pd.DataFrame, dict[str, int]]:
+    """The union of several tidy CSVs' runs, and how many runs of each status other than FINISHED it left out.
+    A run in two files (same run_id) counts once; two runs of the same cell and seed are an error, since every
+    table takes one run per cell and seed. Runs not finished (``export --unfinished``) are left out with
+    ``finished``, else kept where no finished run has their cell and seed."""
+    frames = []
+    for p in paths:
+        df = read_csv(p)
+        frames.append(df.assign(_file=str(p)))
+    df = pd.concat(frames, ignore_index=True).drop_duplicates(["run_id", "epoch"])
+    agg = {"cell": ("cell", "first"), "seed": ("seed", "first"), "file": ("_file", "first")}
+    if "status" in df:
+        agg["status"] = ("status", "first")
+    runs = df.groupby("run_id").agg(**agg)
+    skipped: dict[str, int] = {}
+    if "status" in runs:
+        done = is_finished(runs["status"])
+        if finished:
+            skipped = {str(k): int(v) for k, v in runs[~done]["status"].value_counts().items()}
+            drop = ~done
+        else:
+            key = runs["cell"].astype(str) + "/" + runs["seed"].astype(str)
+            drop = ~done & key.isin(set(key[done]))
+        df, runs = df[~df["run_id"].isin(runs.index[drop])], runs[~drop]
+    dup = runs[runs.duplicated(["cell", "seed"], keep=False)]
+    if len(dup):
+        (cell, seed), g = next(iter(dup.groupby(["cell", "seed"])))
+        raise ReportError(f"cell {cell} seed {seed} has two runs ({' and '.join(sorted(set(g['file'])))}): a report takes "
+                          f"one run per cell and seed; pass CSVs of different runs")
+    return df.drop(columns="_file"), skipped
