@@ -75,9 +75,10 @@ def test_make_help_lists_every_profile_with_its_time():
 
 
 def make_n(*args) -> subprocess.CompletedProcess:
-    env = {k: v for k, v in os.environ.items() if k not in ("MAKEFLAGS", "MFLAGS", "MAKEOVERRIDES")}
-    return subprocess.run(["make", "-n", "-W", ".venv/.setup-stamp", *args], cwd=ROOT, capture_output=True, text=True,
-                          env=env, timeout=60)
+    env = {k: v for k, v in os.environ.items() if k not in ("MAKEFLAGS", "MFLAGS", "MAKEOVERRIDES", "MAKELEVEL")}
+    # --no-print-directory: under a make of its own (make test) a sub-make prints the folder it enters
+    return subprocess.run(["make", "--no-print-directory", "-n", "-W", ".venv/.setup-stamp", *args], cwd=ROOT,
+                          capture_output=True, text=True, env=env, timeout=60)
 
 
 @pytest.mark.fast

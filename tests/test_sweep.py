@@ -253,7 +253,7 @@ def test_a_defs_dir_copy_of_a_grid_with_fewer_axis_values_plans_those_cells_of_t
     pytest.param(["tabel1", "profile=smoke"],
                  "unknown experiment 'tabel1': use one of demos, lambda, ratio, table1, table2, all", marks=pytest.mark.fast),
     pytest.param(["table1", "profile=fast"],
-                 "unknown profile 'fast': use one of curves, curves_k3, long, paper, quick, smoke", marks=pytest.mark.fast),
+                 "unknown profile 'fast': use one of curves, curves_k3, long, paper, plateau, quick, smoke", marks=pytest.mark.fast),
     pytest.param(["table1", "profile=smoke", "launcher=ray"],
                  "unknown launcher 'ray': use one of local, slurm, submitit_local", marks=pytest.mark.fast),
     pytest.param(["table1", "profil=smoke"], "unknown option 'profil=smoke'", marks=pytest.mark.fast),
