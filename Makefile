@@ -88,12 +88,12 @@ help:
 	  "  bench-algos          every algorithm for a few epochs on Push" \
 	  "  clean                remove runs/, outputs/ and multirun/"
 
+# PYTHONWARNINGS=ignore::UserWarning: setuptools' editable build warns that a folder named like the package may
+# shadow it; this checkout is that folder, on purpose, so the warning is dropped at its source, the build backend.
 $(STAMP): pyproject.toml Makefile
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
 	$(BIN)/python -m pip install -q $(TORCH)
-	# setuptools' editable build warns (a UserWarning) that a folder named like the package may shadow it: this
-	# checkout is that folder, on purpose; the warning is dropped at its source, the build backend's process
 	PYTHONWARNINGS=ignore::UserWarning $(BIN)/python -m pip install -q -e ".[test]"
 	$(BIN)/python -c "import torch, mujoco, gymnasium_robotics, sklearn, hydra, mlflow; assert mujoco.__version__ == '3.11.0', mujoco.__version__"
 	@echo "rendering clips (caher-report render, caher-report clips) needs the system package libosmesa6 (apt-get install libosmesa6), EGL or a display"
