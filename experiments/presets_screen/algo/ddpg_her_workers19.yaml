@@ -1,6 +1,6 @@
 # @package _global_
 # ddpg_her as the HER code ran it for its Fetch results: 19 workers (openai/baselines her/README.md reproduces
-# Plappert et al. 2018, arXiv:1802.09464, with --num_cpu 19; ../shared/REFERENCE.md, "Original HER code"), in one
+# Plappert et al. 2018, arXiv:1802.09464, with --num_cpu 19; openai/baselines her/experiment/config.py), in one
 # process. In openai/baselines
 # her/experiment/config.py (DEFAULT_PARAMS) each worker collects rollout_batch_size = 2 episodes a cycle, samples
 # batch_size = 256 transitions from a buffer of its own of buffer_size = 1e6 and takes n_batches = 40 steps a
