@@ -56,9 +56,9 @@ class Cell:
 
     @property
     def minutes(self) -> float:
-        from reports.needs import EVAL_SHARE
+        from reports.needs import reading_cost
 
-        return (self.want - self.have) * self.seed_minutes * (1 + EVAL_SHARE * (self.readings - 1))
+        return (self.want - self.have) * self.seed_minutes * reading_cost(self.readings)
 
 
 def overrides_of(cell: str) -> list[str]:

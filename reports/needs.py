@@ -25,6 +25,11 @@ TARGET = 0.8  # power
 MAX_SEEDS = 200  # a seed count past this is reported as out of reach
 READINGS = (1, 5)  # readings of success an epoch tried for a speed
 EVAL_SHARE = 0.03  # an extra reading's share of an epoch's process time (estimate, see the module text)
+
+
+def reading_cost(readings: int) -> float:
+    """A seed's process time at ``readings`` readings of success an epoch, relative to one reading."""
+    return 1 + EVAL_SHARE * (readings - 1)
 CLUSTER_CORES = 64  # the cluster the wall-time figure assumes: one seed a core
 
 
@@ -74,7 +79,7 @@ def part_need(p, held: bool = True) -> Need | None:
         if n is None:
             whys.append(f"{r} reading{'s' if r > 1 else ''} an epoch: {undecidable_reason(d, TARGET, MAX_SEEDS)}")
             continue
-        extra = 1 + EVAL_SHARE * (r - 1)
+        extra = reading_cost(r)
         add = (max(0, n - p.n_a), max(0, n - p.n_b)) if r == 1 else (n, n)
         ma, mb = (m * extra if np.isfinite(m) else float("nan") for m in p.seed_minutes)
         need = Need(n, r, add, add[0] * ma + add[1] * mb, max(ma, mb))
@@ -100,7 +105,7 @@ def claim_need(v) -> Need | None:
         return next(n for _, n in open_ if n.seeds is None)
     # a "yes" needs every open part: the most seeds any needs, on every side they read (each cell counted once)
     n, r = max(x.seeds for _, x in open_), max(x.readings for _, x in open_)
-    extra = 1 + EVAL_SHARE * (r - 1)
+    extra = reading_cost(r)
     sides = {}
     for p, _ in open_:
         for label, have, m in zip(p.labels, (p.n_a, p.n_b), p.seed_minutes):
