@@ -88,12 +88,10 @@ def load(committed: Path):
 
     from reports import gather, trajectories
 
-    csvs = sorted(committed.rglob("runs.csv"))
-    if not csvs:
+    if not any(committed.rglob("runs.csv")):
         raise DecideError(f"committed={committed}: no runs.csv under it; give a results folder, e.g. "
                           "committed=reports/results/verdicts")
-    df = pd.concat([gather.read_csv(p) for p in csvs], ignore_index=True)
-    df = df[gather.is_finished(df["status"])].drop_duplicates(["run_id", "epoch"])
+    df, _ = gather.read_union(gather.csv_files([str(committed)]), finished=True)
     per_run = None
     traj = sorted(committed.rglob(trajectories.FILE))
     if traj:
@@ -212,7 +210,7 @@ def print_plan(cells: dict[str, Cell], lines: list[str], budget_min: float, jobs
     print(f"caher-sweep decide: {len(cells)} cell{'s' if len(cells) != 1 else ''} to grow, "
           f"{sum(c.want - c.have for c in cells.values())} runs, about {total / 60:.1f} core-hours "
           f"(about {total / 60 / max(1, jobs):.1f} h on {jobs} core{'s' if jobs != 1 else ''}; budget "
-          f"{budget_min / 60:.1f} h)")
+          f"{budget_min / 60 / max(1, jobs):.1f} h on {jobs} core{'s' if jobs != 1 else ''})")
     for c in sorted(cells.values(), key=lambda c: c.key):
         print(f"  {c.key}: seeds {c.have}..{c.want - 1} at {c.readings} reading{'s' if c.readings > 1 else ''} an "
               f"epoch, about {c.minutes / 60:.1f} core-hours, for {len(c.claims)} claim{'s' if len(c.claims) != 1 else ''}")
