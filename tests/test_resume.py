@@ -29,9 +29,9 @@ def train_args(tmp_path, algo, demos, run_dir, experiment, *more):
             f"mlflow.experiment={experiment}", f"hydra.run.dir={run_dir}", *more]
 
 
-def history(run_id):
+def history(run_id, volatile=VOLATILE):
     client = mlflow.tracking.MlflowClient()
-    keys = [k for k in client.get_run(run_id).data.metrics if not k.startswith(VOLATILE)]
+    keys = [k for k in client.get_run(run_id).data.metrics if not (volatile and k.startswith(volatile))]
     return {k: sorted((m.step, m.value) for m in client.get_metric_history(run_id, k)) for k in keys}
 
 
@@ -40,6 +40,11 @@ def history(run_id):
 def test_sigkill_mid_epoch_then_resume_equals_an_uninterrupted_run(tmp_path, demos, algo, run_python):
     run_python("-m", "experiments.train", *train_args(tmp_path, algo, demos, tmp_path / "whole", "whole"), cwd=tmp_path,
                check=True)
+    # Kill halfway through epoch 2 on any machine: half of epoch 2's wall time in the uninterrupted run (a fixed
+    # sleep outlived the whole run on a fast CPU).
+    mlflow.set_tracking_uri(f"sqlite:///{tmp_path}/mlruns.db")
+    wall = dict(history(mlflow.search_runs(experiment_names=["whole"])["run_id"][0], volatile=())["wall_time_s"])
+    into_epoch_2 = (wall[2] - wall[1]) / 2
     run_dir = tmp_path / "killed"
     proc = run_python("-m", "experiments.train", *train_args(tmp_path, algo, demos, run_dir, "killed"), cwd=tmp_path,
                       popen=dict(start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
@@ -47,12 +52,11 @@ def test_sigkill_mid_epoch_then_resume_equals_an_uninterrupted_run(tmp_path, dem
     deadline = time.time() + 300
     while time.time() < deadline and not (status.is_file() and json.loads(status.read_text())["epoch"] >= 1):
         time.sleep(0.02)
-    time.sleep(0.5)  # into epoch 2
+    time.sleep(into_epoch_2)
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
     assert json.loads(status.read_text())["epoch"] < 3, "the run ended before the kill"
     run_python("-m", "experiments.train", f"resume={run_dir}", f"hydra.run.dir={tmp_path}/h", cwd=tmp_path, check=True)
-    mlflow.set_tracking_uri(f"sqlite:///{tmp_path}/mlruns.db")
     a = mlflow.search_runs(experiment_names=["whole"])
     b = mlflow.search_runs(experiment_names=["killed"])
     assert len(b) == 1 and b["status"][0] == "FINISHED"
