@@ -245,9 +245,9 @@ def cli(tmp_path, *args):
     return ["-m", "experiments.train", *args, f"mlflow.tracking_uri=sqlite:///{tmp_path}/mlruns.db"]
 
 
-def history(run_id):
+def history(run_id, volatile=VOLATILE):
     client = mlflow.tracking.MlflowClient()
-    keys = [k for k in client.get_run(run_id).data.metrics if not k.startswith(VOLATILE)]
+    keys = [k for k in client.get_run(run_id).data.metrics if not (volatile and k.startswith(volatile))]
     return {k: sorted((m.step, m.value) for m in client.get_metric_history(run_id, k)) for k in keys}
 
 
@@ -260,6 +260,10 @@ def test_sigkill_mid_epoch_then_resume_of_a_k_seed_job_is_exact(tmp_path, demos,
             "train.progress=false", "train.torch_threads=1", "train.seeds_per_process=2", "seed=5"]
     run_python(*cli(tmp_path, *args, "mlflow.experiment=whole", f"run_dir={tmp_path}/whole", f"hydra.run.dir={tmp_path}/hw"),
                cwd=tmp_path, check=True)
+    # Kill halfway through epoch 2 on any machine: half of epoch 2's wall time in the uninterrupted job.
+    mlflow.set_tracking_uri(f"sqlite:///{tmp_path}/mlruns.db")
+    wall = dict(history(mlflow.search_runs(experiment_names=["whole"])["run_id"][0], volatile=())["wall_time_s"])
+    into_epoch_2 = (wall[2] - wall[1]) / 2
     job = tmp_path / "killed"
     proc = run_python(*cli(tmp_path, *args, "mlflow.experiment=killed", f"hydra.run.dir={job}"), cwd=tmp_path,
                       popen=dict(start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
@@ -267,13 +271,12 @@ def test_sigkill_mid_epoch_then_resume_of_a_k_seed_job_is_exact(tmp_path, demos,
     deadline = time.time() + 300
     while time.time() < deadline and not all(s.is_file() and json.loads(s.read_text())["epoch"] >= 1 for s in status):
         time.sleep(0.02)
-    time.sleep(0.5)  # into epoch 2
+    time.sleep(into_epoch_2)
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
     epochs = [json.loads(s.read_text())["epoch"] for s in status]
     assert epochs[0] == epochs[1] < 3, "the job ended before the kill"
     run_python(*cli(tmp_path, f"resume={job}", f"hydra.run.dir={tmp_path}/h"), cwd=tmp_path, check=True)
-    mlflow.set_tracking_uri(f"sqlite:///{tmp_path}/mlruns.db")
     a = mlflow.search_runs(experiment_names=["whole"]).sort_values("tags.caher.seed").reset_index(drop=True)
     b = mlflow.search_runs(experiment_names=["killed"]).sort_values("tags.caher.seed").reset_index(drop=True)
     assert len(b) == 2 and list(b["status"]) == ["FINISHED"] * 2 and list(b["tags.caher.seed"]) == ["5", "6"]
