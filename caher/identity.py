@@ -1,7 +1,9 @@
 """What identifies a run, and what its run dir holds: the one place every part of caher reads them from.
 
-* :func:`cell_key` (+ the seed) names a run: its MLflow run name and tags (:mod:`caher.tracking`) and its
-  run dir under a sweep (``<runs_dir>/<profile>/<cell>/s<seed>``, experiments/sweep.py);
+* :class:`Cell` — a run's grid cell as a record, which with the seed names the run: its MLflow run name and tags
+  (:mod:`caher.tracking`), the tidy table's cell columns (reports.gather) and its run dir under a sweep
+  (``<runs_dir>/<profile>/<cell>/s<seed>``, experiments/sweep.py). ``str(cell)`` is its key and
+  :meth:`Cell.parse` reads one back; :func:`check_axes` refuses a grid axis that the record does not hold;
 * :data:`VOLATILE` — keys that do not identify a run: a sweep compares a run's saved config with the one its
   grid asks for without them (:func:`comparable`), and :func:`config_digest` fingerprints what is left, so that
   a run exported to a tidy CSV can be matched to a grid's run on another machine;
@@ -20,9 +22,13 @@ Plain data and pure functions, no imports of torch or MLflow: the reports read i
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import hashlib
 import json
 import re
+import typing
+from dataclasses import dataclass
 from pathlib import Path
 
 # -- the MLflow store ---------------------------------------------------------------------------------------
@@ -104,15 +110,235 @@ def fmt_number(x: float) -> str:
     return f"{float(x):g}"
 
 
+# -- a run's grid cell --------------------------------------------------------------------------------------
+CELL_TAG = "caher.cell"  # the MLflow tag of a run's cell key; each axis has its own too, caher.<column>
+TAG_PREFIX = "caher."
+# Config keys a grid may vary without being part of the cell: the seed names a run within its cell.
+NON_CELL_AXES = ("seed",)
+NO_DEMOS = "none"  # the quality of a cell without demos
+
+
+class CellError(ValueError):
+    """A cell key that is not as :class:`Cell` writes it, or a grid axis that is not one of its fields: one line."""
+
+
+@dataclass(frozen=True)
+class Axis:
+    """How one field of :class:`Cell` is named outside it: the grid's config key, the tidy column and MLflow tag,
+    and its part of the key."""
+
+    config: str  # the config key a grid sets it by (a Hydra override): demos.count, or a group choice: algo, task
+    column: str  # its column in the tidy table (reports.gather); its MLflow tag is caher.<column>
+    prefix: str = ""  # its part of the key is this and its value as text: n2000
+    read: str = ""  # where a composed Config holds it, where not at ``config`` (task: task.name)
+    no_demos: object = None  # a demo axis: its value in a cell without demos (so ddpg's cells ignore a grid's demos)
+    # An axis added after runs were keyed without it: the value those runs had. At that value its part is left out
+    # of the key, so that they keep their names and run dirs (and its config key belongs in UNDIGESTED_AT, at the
+    # same value, so that they keep their digests); it needs a prefix and comes after the axes without one.
+    unkeyed_at: object = None
+
+
+def axis(config: str, column: str, prefix: str = "", **kw):
+    """A field of :class:`Cell` (or of a record that extends it) with its :class:`Axis`."""
+    a = Axis(config, column, prefix, **kw)
+    extra = {} if a.unkeyed_at is None else {"default": a.unkeyed_at}
+    return dataclasses.field(metadata={"axis": a}, **extra)
+
+
+_KIND = {int: "a whole number", float: "a number", str: "text"}
+
+
+def _text(v) -> str:
+    return fmt_number(v) if isinstance(v, float) else str(v)
+
+
+def _plain(v):
+    """A value as a grid's YAML writes it: 1.0 -> 1, so that its override reads as the key's ``l1``."""
+    v = getattr(v, "value", v)  # an Enum (caher.config.Quality)
+    return int(v) if isinstance(v, float) and v.is_integer() else v
+
+
+@dataclass(frozen=True)
+class Cell:
+    """A run's grid cell: the settings a sweep's grid varies, which with the seed name a run (its MLflow run name and
+    tags, caher.tracking; its run dir under a sweep). One serializer, ``str(cell)`` (``td3_caher/push/high/n2000/r1:1/l1``),
+    and one parser, :meth:`parse`; everything else reads the fields. A run without demos has quality ``none``,
+    count 0 and ratio ``-``, so ``ddpg`` and ``ddpg_her`` cells are the same whatever demo set a grid names.
+
+    Each field's :class:`Axis` says how the rest of caher names it, so that a field added here (or in a record that
+    extends this one) reaches the key, the tags, the tidy table's columns and :func:`check_axes` without more code."""
+
+    algo: str = axis("algo", "algo")  # cfg.algo: the preset's method name
+    task: str = axis("task", "task", read="task.name")
+    quality: str = axis("demos.quality", "demo_quality", no_demos=NO_DEMOS)
+    n: int = axis("demos.count", "demo_count", "n", no_demos=0)
+    ratio: str = axis("demos.ratio", "ratio", "r", no_demos="-")  # demo:agent transitions per batch
+    lam: float = axis("actor.action_l2", "action_l2", "l")  # the actor's action loss weight (λ)
+
+    def __post_init__(self):
+        types = _types(type(self))
+        for name in _axes(type(self)):
+            v, typ = getattr(self, name), types[name]
+            try:
+                v = _plain(v) if typ is not str else str(getattr(v, "value", v))
+                if typ is int and (isinstance(v, bool) or int(v) != v):
+                    raise ValueError
+                v = typ(v) if typ is not float else float(fmt_number(v))  # λ as the key writes it (0.3, not 0.1 + 0.2)
+            except (TypeError, ValueError):
+                raise CellError(f"{name}={getattr(self, name)!r} is not {_KIND[typ]}") from None
+            if typ is str and (not v or "/" in v):
+                raise CellError(f"{name}={v!r}: an axis's text is not empty and holds no '/'")
+            object.__setattr__(self, name, v)
+        if not self.has_demos:
+            demo = {n: a.no_demos for n, a in _axes(type(self)).items() if a.no_demos is not None and n != "quality"}
+            off = [f"{n}={getattr(self, n)!r}" for n, v in demo.items() if getattr(self, n) != v]
+            if off:
+                keep = ", ".join(f"{n}={v!r}" for n, v in demo.items())
+                raise CellError(f"a cell without demos (quality {NO_DEMOS!r}) has {keep}, not {', '.join(off)}")
+
+    @property
+    def has_demos(self) -> bool:
+        return self.quality != NO_DEMOS
+
+    # -- the key: one serializer, one parser ------------------------------------------------------------------
+    def __str__(self) -> str:
+        return "/".join(a.prefix + _text(getattr(self, name)) for name, a in _axes(type(self)).items()
+                        if a.unkeyed_at is None or getattr(self, name) != a.unkeyed_at)
+
+    @property
+    def key(self) -> str:
+        return str(self)
+
+    @classmethod
+    def parse(cls, key: str) -> "Cell":
+        """The cell of a key as :meth:`__str__` writes it; :class:`CellError` (one line) for any other string, also
+        one that names the same cell otherwise (``l1.0``), since two names of one cell would be two cells to a report."""
+        axes, types = _axes(cls), _types(cls)
+        fixed = [n for n, a in axes.items() if a.unkeyed_at is None]
+        form = "/".join(axes[n].prefix + f"<{n}>" for n in fixed)
+        parts = str(key).split("/")
+        if len(parts) < len(fixed):
+            raise CellError(f"cell key {key!r}: {len(parts)} parts, a cell key has {len(fixed)} ({form})")
+        vals, rest = {}, parts[len(fixed):]
+        for name in axes:
+            a = axes[name]
+            if name in fixed:
+                part = parts[fixed.index(name)]
+            elif rest and rest[0].startswith(a.prefix):
+                part = rest.pop(0)
+            else:
+                continue  # at its unkeyed_at default
+            if not part.startswith(a.prefix):
+                raise CellError(f"cell key {key!r}: {part!r} should begin with {a.prefix!r} ({form})")
+            text = part[len(a.prefix):]
+            try:
+                vals[name] = types[name](text)
+            except ValueError:
+                raise CellError(f"cell key {key!r}: {name} {text!r} is not {_KIND[types[name]]} ({form})") from None
+        if rest:
+            raise CellError(f"cell key {key!r}: {len(parts)} parts, a cell key has {len(fixed)} ({form})")
+        try:
+            cell = cls(**vals)
+        except CellError as e:
+            raise CellError(f"cell key {key!r}: {e}") from None
+        if str(cell) != key:
+            raise CellError(f"cell key {key!r} is not as caher writes it: {str(cell)!r}")
+        return cell
+
+    # -- from a config, to tags, columns and overrides -------------------------------------------------------
+    @classmethod
+    def of(cls, cfg) -> "Cell":
+        """The cell of a :class:`caher.config.Config`."""
+        d = cfg.demos
+        has_demos = bool(d.path) or d.count > 0
+        vals = {}
+        for name, a in _axes(cls).items():
+            if a.no_demos is not None and not has_demos:
+                vals[name] = a.no_demos
+            else:
+                vals[name] = functools.reduce(getattr, (a.read or a.config).split("."), cfg)
+        return cls(**vals)
+
+    @classmethod
+    def column_types(cls) -> dict[str, str]:
+        """The tidy table's column of each axis and its type (reports.gather.RUN_COLUMNS): a whole number as
+        int64, anything else as its text in the key (λ = 0.5 reads as written)."""
+        types = _types(cls)
+        return {a.column: "int64" if types[n] is int else "str" for n, a in _axes(cls).items()}
+
+    @classmethod
+    def tag_columns(cls) -> dict[str, str]:
+        """MLflow tag -> tidy column: the key's and each axis's (caher.tracking.run_tags writes them)."""
+        return {CELL_TAG: "cell", **{TAG_PREFIX + a.column: a.column for a in _axes(cls).values()}}
+
+    @classmethod
+    def unkeyed_columns(cls) -> dict[str, str]:
+        """The columns of the axes added later, with the value a run before them had (its tag and column lacking)."""
+        return {a.column: _text(a.unkeyed_at) for a in _axes(cls).values() if a.unkeyed_at is not None}
+
+    def columns(self) -> dict[str, str]:
+        """Tidy column -> value as text (the key's part without its prefix)."""
+        return {a.column: _text(getattr(self, n)) for n, a in _axes(type(self)).items()}
+
+    def tags(self) -> dict[str, str]:
+        """The run's MLflow tags of its cell: ``caher.cell`` and one per axis (README, "Runs in MLflow")."""
+        return {CELL_TAG: str(self), **{TAG_PREFIX + c: v for c, v in self.columns().items()}}
+
+    def settings(self) -> dict[str, object]:
+        """Config key -> value that make this cell (a grid's ``methods``, ``tasks`` and ``axes``): a cell without
+        demos sets no demo axis."""
+        return {a.config: _plain(getattr(self, n)) for n, a in _axes(type(self)).items()
+                if self.has_demos or a.no_demos is None}
+
+    def overrides(self) -> list[str]:
+        """:meth:`settings` as Hydra overrides, quoted where a ``:`` or ``,`` would split the value."""
+        out = []
+        for k, v in self.settings().items():
+            s = str(v)
+            out.append(f"{k}='{s}'" if any(c in s for c in ":,") else f"{k}={s}")
+        return out
+
+
+@functools.lru_cache(maxsize=None)
+def _axes(cls) -> dict[str, Axis]:
+    """Field name -> Axis of a cell record, in key order; checks what :meth:`Cell.parse` relies on."""
+    out = {f.name: f.metadata["axis"] for f in dataclasses.fields(cls) if "axis" in f.metadata}
+    later = [n for n, a in out.items() if a.unkeyed_at is not None]
+    names = list(out)
+    if later and names[-len(later):] != later:
+        raise TypeError(f"{cls.__qualname__}: axes with unkeyed_at ({', '.join(later)}) come after the others")
+    prefixes = [out[n].prefix for n in later]
+    if any(not p for p in prefixes) or any(p != q and q.startswith(p) for p in prefixes for q in prefixes):
+        raise TypeError(f"{cls.__qualname__}: axes with unkeyed_at need prefixes that do not begin one another")
+    return out
+
+
+@functools.lru_cache(maxsize=None)
+def _types(cls) -> dict[str, type]:
+    hints = typing.get_type_hints(cls)
+    return {n: hints[n] for n in _axes(cls)}
+
+
 def cell_key(cfg) -> str:
-    """The run's grid cell as a stable, readable key: ``algo/task/quality/n<count>/r<ratio>/l<action_l2>``
-    (``td3_caher/push/high/n2000/r1:1/l1``). A run without demos has quality ``none``, count 0 and
-    ratio ``-``, so ``ddpg`` and ``ddpg_her`` cells are the same whatever demo set a grid names."""
-    d = cfg.demos
-    has_demos = bool(d.path) or d.count > 0
-    quality = getattr(d.quality, "value", d.quality) if has_demos else "none"
-    ratio = d.ratio if has_demos else "-"
-    return f"{cfg.algo}/{cfg.task.name}/{quality}/n{d.count if has_demos else 0}/r{ratio}/l{fmt_number(cfg.actor.action_l2)}"
+    """The run's grid cell key: ``str(Cell.of(cfg))``."""
+    return str(Cell.of(cfg))
+
+
+def check_axes(axes, record: type[Cell] = Cell, grid: str = "") -> None:
+    """Raise :class:`CellError` naming the first of ``axes`` that is not part of ``record``: a grid that varies a
+    setting its cell does not hold would give two runs one cell name and run dir, and merge them in every table.
+    ``axes``: config keys (``algo``, ``task``, ``demos.count``) or Hydra overrides (``demos.count=200``);
+    :data:`NON_CELL_AXES` and Hydra's own ``hydra.*`` settings pass. ``grid``: named in the error."""
+    fields = _axes(record)
+    known = {k for a in fields.values() for k in (a.config, a.read) if k} | set(NON_CELL_AXES)
+    for item in axes:
+        key = str(item).split("=", 1)[0].lstrip("+~")
+        if key in known or key.startswith("hydra."):
+            continue
+        raise CellError(f"{f'{grid}: ' if grid else ''}grid axis {key!r} is not part of a run's cell "
+                        f"({', '.join(a.config for a in fields.values())}; or {', '.join(NON_CELL_AXES)}): its settings "
+                        f"would share one cell name and run dir; vary it through presets (algo=...) or make it a field "
+                        f"of {record.__module__}.{record.__qualname__}")
 
 
 def comparable(cfg) -> dict:

@@ -92,6 +92,51 @@ def test_cell_key_names_the_grid_cell_and_runs_without_demos_share_one():
     assert plain == {"ddpg_her/push/none/n0/r-/l1"}
 
 
+def test_every_committed_cell_name_parses_to_its_columns_and_back_byte_for_byte():
+    """The committed tidy CSVs name every cell the project has run: each reads back as the record whose key is the
+    same string (their run dirs, MLflow names and tables stay theirs) and whose columns are the CSV's own."""
+    import pandas as pd
+
+    files = sorted((ROOT / "reports" / "results").rglob("runs.csv"))
+    cols = ["cell", *identity.Cell.column_types()]
+    seen = set()
+    for f in files:
+        df = pd.read_csv(f, dtype=str, keep_default_na=False)
+        if "cell" not in df:  # a peer's CSV (benchmarks/bench_sb3_her.py): no caher cell
+            continue
+        for row in df[cols].drop_duplicates().itertuples(index=False):
+            cell = identity.Cell.parse(row.cell)
+            assert str(cell) == cell.key == row.cell, f
+            assert cell.columns() == dict(zip(cols[1:], row[1:])), (f, row)
+            seen.add(cell)
+    assert len(seen) > 40 and {c.algo for c in seen} >= {"ddpg", "ddpg_her", "ddpgfd", "gail", "td3_caher"}
+    assert {c.quality for c in seen} == {"high", "low", "none"} and len({c.lam for c in seen}) > 2
+
+
+def test_a_cell_of_a_config_is_its_settings_and_a_malformed_key_is_one_line():
+    from experiments.train import compose
+
+    cell = identity.Cell.of(compose(["algo=td3_caher", "task=pick_and_place", "demos.quality=low", "demos.count=200",
+                                     "demos.ratio='1:3'", "actor.action_l2=0.5"]))
+    assert cell == identity.Cell("td3_caher", "pick_and_place", "low", 200, "1:3", 0.5)
+    assert str(cell) == "td3_caher/pick_and_place/low/n200/r1:3/l0.5" and hash(cell) == hash(identity.Cell.parse(str(cell)))
+    assert identity.Cell.of(compose(["algo=ddpg", "task=push"])) == identity.Cell("ddpg", "push", "none", 0, "-", 1.0)
+    assert identity.Cell("a", "b", "high", 1, "1:1", 0.1 + 0.2).lam == 0.3  # λ as the key writes it: l0.3
+    for key, word in (("td3_caher/push/high/n2000/r1:1", "5 parts, a cell key has 6"),
+                      ("td3_caher/push/high/n2000/r1:1/l1/s0", "7 parts"),
+                      ("td3_caher/push/high/2000/r1:1/l1", "should begin with 'n'"),
+                      ("td3_caher/push/high/n2k/r1:1/l1", "n '2k' is not a whole number"),
+                      ("td3_caher/push/high/n2000/r1:1/lbig", "lam 'big' is not a number"),
+                      ("td3_caher/push/high/n2000/r1:1/l1.0", "not as caher writes it: 'td3_caher/push/high/n2000/r1:1/l1'"),
+                      ("td3_caher/push/high/n02000/r1:1/l1", "not as caher writes it"),
+                      ("ddpg/push/none/n2000/r-/l1", "without demos .* has n=0, ratio='-', not n=2000"),
+                      ("td3_caher//high/n2000/r1:1/l1", "task=''")):
+        with pytest.raises(identity.CellError) as e:
+            identity.Cell.parse(key)
+        msg = str(e.value)
+        assert "\n" not in msg and msg.startswith(f"cell key {key!r}") and re.search(word, msg), msg
+    assert issubclass(identity.CellError, ValueError)
+
 def test_a_run_is_resumable_from_its_checkpoint_or_the_one_kept_before_it(tmp_path):
     assert not identity.resumable(tmp_path)
     prev = tmp_path / (identity.CHECKPOINT_FILE + identity.PREV_SUFFIX)
