@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 
 from . import hardware
-from .identity import SPOOL_DIR, cell_key, config_digest, fmt_number  # cell_key: the run's name and tags below
+from .identity import SPOOL_DIR, Cell, config_digest  # Cell: the run's name and tags below
 
 try:
     import fcntl
@@ -53,24 +53,17 @@ def run_name(cfg) -> str:
     """A run's MLflow name: its cell key and seed (``td3_caher/push/high/n2000/r1:1/l1/s0``), the same path as
     its run dir under a sweep's ``<runs_dir>/<profile>``, so it is unique in its experiment (``caher-<profile>``)
     and says in the runs list which cell it is."""
-    return f"{cell_key(cfg)}/s{cfg.seed}"
+    return f"{Cell.of(cfg)}/s{cfg.seed}"
 
 
 def run_tags(cfg, env_id: str | None = None, run_dir: str | Path | None = None) -> dict[str, str]:
     """The tag contract that sweeps and reports share (README, "Runs in MLflow"): one place derives it, one
-    tag per fact (``caher.*`` only); ``env_id`` and ``run_dir`` where the trainer knows them."""
-    key = cell_key(cfg)
-    _, task, quality, n, ratio, _ = key.split("/")
+    tag per fact (``caher.*`` only); ``env_id`` and ``run_dir`` where the trainer knows them. The cell's tags are
+    its record's (caher.identity.Cell.tags: ``caher.cell`` and one per axis), so that a new axis is tagged too."""
     commit, dirty = git_state()
     return {
-        "caher.cell": key,
+        **Cell.of(cfg).tags(),
         "caher.seed": str(cfg.seed),
-        "caher.algo": cfg.algo,
-        "caher.task": task,
-        "caher.demo_quality": quality,
-        "caher.demo_count": n[1:],
-        "caher.ratio": ratio[1:],
-        "caher.action_l2": fmt_number(cfg.actor.action_l2),
         "caher.experiment": cfg.sweep.experiments,
         "caher.profile": cfg.sweep.profile,
         "caher.git_commit": commit,

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from caher.identity import DEFAULT_TRACKING_URI, column_of_reading_metric, reading_columns
+from caher.identity import DEFAULT_TRACKING_URI, Cell, column_of_reading_metric, reading_columns
 from caher.tracking import sqlite_path
 
 from .paper import MAKE_TARGET
@@ -20,19 +20,17 @@ from .paper import MAKE_TARGET
 DEFAULT_URI = DEFAULT_TRACKING_URI  # the store caher-train and caher-sweep write to when given none
 REPORT_TAG = "caher.report"
 
-# Tidy columns and their types. Run-level columns repeat on every epoch row of the run.
+# Tidy columns and their types. Run-level columns repeat on every epoch row of the run. The cell's key and one
+# column per axis of its record (caher.identity.Cell: algo, task, demo_quality, demo_count, ratio, action_l2).
 RUN_COLUMNS = {
     "run_id": "str", "run_name": "str", "mlflow_experiment": "str", "status": "str",
-    "cell": "str", "algo": "str", "task": "str", "demo_quality": "str", "demo_count": "int64", "ratio": "str",
-    "action_l2": "str", "experiments": "str", "profile": "str", "seed": "int64",
+    "cell": "str", **Cell.column_types(), "experiments": "str", "profile": "str", "seed": "int64",
     "git_commit": "str", "git_dirty": "str", "cpu": "str", "config_digest": "str",
     "demo_success_rate": "float64", "epochs_planned": "float64", "episodes_per_epoch": "float64",
     "eval_episodes": "float64", "seeds_per_process": "float64",
 }
-# tag -> column (caher.tracking.run_tags is the contract)
-TAGS = {"caher.cell": "cell", "caher.algo": "algo", "caher.task": "task", "caher.demo_quality": "demo_quality",
-        "caher.demo_count": "demo_count", "caher.ratio": "ratio", "caher.action_l2": "action_l2",
-        "caher.experiment": "experiments", "caher.profile": "profile", "caher.seed": "seed",
+# tag -> column (caher.tracking.run_tags is the contract; the cell's tags are its record's, Cell.tags)
+TAGS = {**Cell.tag_columns(), "caher.experiment": "experiments", "caher.profile": "profile", "caher.seed": "seed",
         "caher.git_commit": "git_commit", "caher.git_dirty": "git_dirty",
         "caher.cpu": "cpu",  # the machine the run trained on, where the run records it (else empty)
         "caher.config_digest": "config_digest"}  # caher.identity.config_digest (caher-sweep committed=); else empty
@@ -63,9 +61,10 @@ def normalize(df: pd.DataFrame) -> pd.DataFrame:
     came from the store or from a CSV (so both give the same tables)."""
     df = df.copy()
     mids = reading_columns(df.columns)  # an epoch's readings between its cycles, only where runs logged them
+    unkeyed = Cell.unkeyed_columns()  # a cell axis added after these runs: the value they had
     for col, typ in {**COLUMNS, **dict.fromkeys(mids, "float64")}.items():
         if col not in df:
-            df[col] = "" if typ == "str" else np.nan
+            df[col] = unkeyed.get(col, "" if typ == "str" else np.nan)
         if typ == "str":
             df[col] = df[col].fillna("").astype(str)
         elif typ == "int64":
@@ -152,6 +151,7 @@ def gather(profile: str, uri: str = DEFAULT_URI, unfinished: bool = False) -> tu
         raise ReportError(f"no finished runs in experiment {name} at {uri} (no such experiment): {what_to_run(profile)}")
     exp = client.get_experiment_by_name(name)
     rows, skipped = [], {}
+    unkeyed = Cell.unkeyed_columns()  # a cell axis added after a run: the value it had (its tag lacking)
     for run in _runs(client, exp.experiment_id):
         tags, params = run.data.tags, run.data.params
         if tags.get(REPORT_TAG) == "true" or "caher.cell" not in tags:
@@ -161,7 +161,7 @@ def gather(profile: str, uri: str = DEFAULT_URI, unfinished: bool = False) -> tu
             continue
         base = {"run_id": run.info.run_id, "run_name": run.info.run_name or "", "mlflow_experiment": name,
                 "status": run.info.status}
-        base.update({col: tags.get(tag, "") for tag, col in TAGS.items()})
+        base.update({col: tags.get(tag, unkeyed.get(col, "")) for tag, col in TAGS.items()})
         base.update({col: params.get(p) for p, col in PARAMS.items()})
         if base["demo_success_rate"] in (None, "None"):
             base["demo_success_rate"] = None
