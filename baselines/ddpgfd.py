@@ -78,7 +78,7 @@ from caher.agent import Agent, td_target
 from caher.algos import OffPolicy, register
 from caher.buffers import EpisodeStore, Replay, gather_transitions
 from caher.her import hindsight_rewards
-from caher.trainer import cycle_sizes
+from caher.schedule import cycle_sizes
 
 from baselines.common import parse_extra
 
@@ -388,7 +388,7 @@ def _agent_tensors(agent):
 
 
 def total_updates(cfg) -> int:
-    """Gradient updates of the whole run: its epochs' cycles (``caher.trainer.cycle_sizes``) times theirs."""
+    """Gradient updates of the whole run: its epochs' cycles (``caher.schedule.cycle_sizes``) times theirs."""
     t = cfg.train
     return max(1, t.epochs * len(cycle_sizes(t)) * t.updates_per_cycle)
 

@@ -60,7 +60,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from caher.envs import TASKS, make_env  # noqa: E402
 from caher.hardware import describe  # noqa: E402  (the caher.cpu tag's text: the tidy CSV's cpu column)
-from caher.trainer import eval_seed  # noqa: E402  (the trainer's eval episodes: the same goals)
+from caher.schedule import eval_seed  # noqa: E402  (the trainer's eval episodes: the same goals)
 
 ALGO = "sb3_ddpg_her"
 EPISODES_PER_CYCLE = 2  # HER code rollout_batch_size

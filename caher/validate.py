@@ -53,10 +53,10 @@ def validate(cfg: Config) -> None:
         # 0 too: evaluation gives each epoch's success rate, the number every report is built on
         raise ValueError(f"train.eval_episodes={t.eval_episodes} must be at least 1 (each epoch's success rate "
                          "comes from them): e.g. train.eval_episodes=10")
-    from .trainer import cycle_sizes
+    from .schedule import cycle_sizes
 
     n_cycles = len(cycle_sizes(t))
-    if not 1 <= t.evals_per_epoch <= n_cycles:  # the readings fall between cycles (caher.trainer.mid_cycles)
+    if not 1 <= t.evals_per_epoch <= n_cycles:  # the readings fall between cycles (caher.schedule.mid_cycles)
         raise ValueError(f"train.evals_per_epoch={t.evals_per_epoch} must be between 1 and the epoch's {n_cycles} "
                          f"collection cycles (episodes_per_epoch / n_envs): e.g. train.evals_per_epoch=5")
     lam = cfg.caher.lambda_h

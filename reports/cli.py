@@ -83,7 +83,7 @@ def parser() -> argparse.ArgumentParser:
                                                          "there (default %(default)s)")
     size = argparse.ArgumentParser(add_help=False)
     size.add_argument("--eval-seed", type=int, help="the episode's reset seed (default: the trainer's seed of eval "
-                                                    "episode 0 of the run's last epoch, caher.trainer.eval_seed)")
+                                                    "episode 0 of the run's last epoch, caher.schedule.eval_seed)")
     size.add_argument("--frames", type=int, help="at most this many frames (default: the whole episode, T + 1)")
     size.add_argument("--width", type=int, default=320, help="pixels (default %(default)s)")
     size.add_argument("--height", type=int, default=240, help="pixels (default %(default)s)")

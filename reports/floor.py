@@ -4,7 +4,7 @@ into a small committed CSV (one row per task, eval-episode count, seed and epoch
 with no runs and no env.
 
 The trainer seeds evaluation episode ``i`` of epoch ``epoch`` of a run with seed ``seed`` and ``n`` eval
-episodes as ``caher.trainer.eval_seed(seed, epoch, i, n)``: every method of a table sees the same starts,
+episodes as ``caher.schedule.eval_seed(seed, epoch, i, n)``: every method of a table sees the same starts,
 so the floor over the same (seed, epoch) set is exactly what a policy that never moves the object scores.
 
 Reading the CSV (``read``, ``lookup``) needs pandas only; computing it (``compute``) needs the envs."""
@@ -53,7 +53,7 @@ def compute(keys: pd.DataFrame, batch: int = 10, log=print) -> pd.DataFrame:
     """Zero-action episodes on the eval seeds of every key: (task, eval_episodes, seed, epoch, episodes,
     solved), ``solved`` the episodes whose final step reports ``is_success`` (as the trainer's eval)."""
     from caher.envs import EpisodeBatch
-    from caher.trainer import eval_seed  # the trainer's seeding of evaluation episodes
+    from caher.schedule import eval_seed  # the trainer's seeding of evaluation episodes
 
     rows = []
     for task, g in keys.groupby("task", sort=True):

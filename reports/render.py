@@ -117,8 +117,8 @@ def run_info(run_dir: Path) -> dict:
 
 
 def default_eval_seed(run_dir: Path) -> int:
-    """The seed the trainer gave evaluation episode 0 of the run's last epoch (caher.trainer.eval_seed)."""
-    from caher.trainer import eval_seed
+    """The seed the trainer gave evaluation episode 0 of the run's last epoch (caher.schedule.eval_seed)."""
+    from caher.schedule import eval_seed
 
     info = run_info(run_dir)
     if None in (info["seed"], info["epoch"], info["eval_episodes"]):

@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from caher.identity import comparable, config_digest
-from experiments import sweep
+from experiments import plan
 from experiments.train import compose
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -50,7 +50,7 @@ def test_ddpg_her_workers19_is_ddpg_her_with_19_workers_episodes_batch_and_buffe
     assert changed("ddpg_her_workers19", "ddpg_her") == {
         "agent.batch_size": n * 256, "replay.capacity": n * 1_000_000, "train.n_envs": n * 2,
         "train.episodes_per_epoch": 50 * n * 2, "train.updates_per_cycle": 40}
-    from caher.trainer import cycle_sizes
+    from caher.schedule import cycle_sizes
 
     cfg = compose([SEARCH, "algo=ddpg_her_workers19"])
     assert cycle_sizes(cfg.train) == [n * 2] * 50
@@ -73,7 +73,7 @@ def committed_digests() -> dict[tuple[str, int], str]:
 def test_the_committed_baseline_runs_keep_their_config_digests(tmp_path):
     """Every committed verdicts run of ddpg, ddpg_her, DDPGfD and GAIL is, composed today, the run it was."""
     want = committed_digests()
-    runs = [r for r in sweep.plan_runs(["table1", "table2"], "verdicts", tmp_path) if r.algo in BASELINES]
+    runs = [r for r in plan.plan_runs(["table1", "table2"], "verdicts", tmp_path) if r.algo in BASELINES]
     checked = 0
     for r in runs:
         if (r.cell, r.seed) in want:
@@ -84,11 +84,11 @@ def test_the_committed_baseline_runs_keep_their_config_digests(tmp_path):
 
 @pytest.fixture
 def screen_dir(monkeypatch):
-    monkeypatch.setattr(sweep, "HERE", SCREEN)
+    monkeypatch.setattr(plan, "HERE", SCREEN)
 
 
 def test_the_ddpgfd_screen_plans_its_four_cells_and_counts_the_committed_preset_cell(screen_dir, tmp_path):
-    runs = sweep.plan_runs(["ddpgfd_screen"], "verdicts", tmp_path)
+    runs = plan.plan_runs(["ddpgfd_screen"], "verdicts", tmp_path)
     cells = sorted({r.cell for r in runs})
     assert cells == sorted(f"{a}/pick_and_place/low/n2000/r1:1/l0"
                            for a in ("ddpgfd", "ddpgfd_tau005", "ddpgfd_cycle", "ddpgfd_eps0"))
@@ -99,14 +99,14 @@ def test_the_ddpgfd_screen_plans_its_four_cells_and_counts_the_committed_preset_
 
 
 def test_gail_fair_runs_to_2m_env_steps_on_push_with_3_seeds(screen_dir, tmp_path):
-    runs = sweep.plan_runs(["gail_fair"], "gail_fair", tmp_path)
+    runs = plan.plan_runs(["gail_fair"], "gail_fair", tmp_path)
     assert sorted(r.seed for r in runs) == [0, 1, 2] and {r.cell for r in runs} == {"gail_fair/push/high/n2000/r1:1/l0"}
     cfg = runs[0].config()
     assert cfg.train.epochs * cfg.train.episodes_per_epoch * cfg.task.max_episode_steps == 2_000_000
 
 
 def test_her_workers_plans_ddpg_her_workers19_on_push(screen_dir, tmp_path):
-    runs = sweep.plan_runs(["her_workers"], "her_workers", tmp_path)
+    runs = plan.plan_runs(["her_workers"], "her_workers", tmp_path)
     assert {r.cell for r in runs} == {"ddpg_her_workers19/push/none/n0/r-/l1"} and len(runs) == 3
     cfg = runs[0].config()
     assert (cfg.train.n_envs, cfg.agent.batch_size, cfg.train.updates_per_cycle) == (38, 4864, 40)

@@ -59,7 +59,7 @@ def test_success_rate_is_exact_for_thresholds():
     import numpy as np
 
     from caher.smoothing import ema
-    from caher.trainer import action_jitter, rate
+    from caher.schedule import action_jitter, rate
 
     flags = np.array([1] * 9 + [0], np.float32)
     assert float(np.mean(flags)) < 0.9 <= rate(flags) == 0.9

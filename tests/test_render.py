@@ -77,7 +77,7 @@ def renderer():
 
 
 def test_render_writes_a_gif_of_the_eval_episode(tmp_path, renderer):
-    from caher.trainer import eval_seed
+    from caher.schedule import eval_seed
 
     run = fresh_run(tmp_path / "s3")
     r = cli("render", run, "-o", tmp_path / "ep.gif", "--frames", 4, "--width", 64, "--height", 48)

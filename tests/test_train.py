@@ -91,7 +91,7 @@ def test_td3_caher_with_demos_logs_dataset_identity(tmp_path, demos, cli):
 
 
 def test_logged_success_ema_is_the_ema_of_the_logged_success_curve(tmp_path, monkeypatch):
-    """Eq. 20 as logged: each epoch's eval/success_rate_ema equals caher.trainer.ema of the logged
+    """Eq. 20 as logged: each epoch's eval/success_rate_ema equals caher.smoothing.ema of the logged
     eval/success_rate curve, exactly, at train.ema_beta = 0.7 (not the default). Evaluation's success flags
     are planted so that the curve, 0.25 0.75 0, moves the EMA: 0.25, 0.7*0.25 + 0.3*0.75 = 0.4, 0.7*0.4 = 0.28."""
     from caher.smoothing import ema
@@ -301,7 +301,8 @@ def test_readings_between_cycles_leave_training_as_it_was_and_reach_the_tidy_tab
     """train.evals_per_epoch=2: one more reading of success halfway through each epoch, on episodes of its own
     seeds, for each of 2 stacked seeds; every epoch metric (losses, success, env steps) is what the run gives
     with one evaluation an epoch, and the readings reach caher-report's tidy table with their env steps."""
-    from caher.trainer import Trainer, eval_seed
+    from caher.schedule import eval_seed
+    from caher.trainer import Trainer
     from experiments.train import compose
     from reports import gather, stats
 
