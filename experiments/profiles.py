@@ -37,7 +37,7 @@ class Profile:
     overrides: list[str] = field(default_factory=list)
     tasks: list[str] | None = None  # only these tasks (e.g. long: Push)
     departs: dict[str, str] = field(default_factory=dict)  # {override key: why this profile departs from the preset}
-    # the plan's estimate (experiments/sweep.py): seconds per epoch per algo, measured on probe_ref's CPU
+    # the plan's estimate (experiments/estimate.py): seconds per epoch per algo, measured on probe_ref's CPU
     epoch_s: dict[str, float] = field(default_factory=dict)
     stacked_epoch_cost: float = 1.0
     probe_ref: dict = field(default_factory=dict)

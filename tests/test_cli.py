@@ -13,7 +13,7 @@ import mlflow
 import pytest
 
 from caher import tracking
-from experiments import sweep
+from experiments import estimate, launch, plan, sweep
 
 ROOT = Path(__file__).parents[1]
 SWEEP = Path(sys.executable).parent / "caher-sweep"  # the console script a user runs
@@ -33,11 +33,11 @@ def test_help_describes_every_option_and_lists_the_experiments_and_profiles():
     assert text.startswith("usage: caher-sweep EXPERIMENT")
     for key in sweep.OPTIONS:  # each option at the start of a line, with its text
         assert re.search(rf"^  {key}=\S+ +\S|^  {key}=\S+\n {{20,}}\S", text, re.M), key
-    for name in sweep.names("experiment") + ["all"]:
+    for name in plan.names("experiment") + ["all"]:
         assert re.search(rf"^  {name} +\S", text, re.M), name
     assert "Table 2 and Figures 4-5: the same with low-quality demos." in text
-    for name in sweep.names("profile"):
-        desc = sweep.load_yaml("profile", name)["description"]
+    for name in plan.names("profile"):
+        desc = plan.load_yaml("profile", name)["description"]
         assert re.search(rf"^  {name} +{re.escape(desc[:30])}", text, re.M), name
     assert "reports/out/PROFILE/index.html" in text
     assert caher_sweep("-h").stdout == text and caher_sweep("table1", "--help").stdout == text
@@ -68,8 +68,8 @@ def test_make_help_lists_every_target():
                                            (7.8 * 3600, "about 7.8 h"), (11207 * 60, "about 7.8 days")])
 @pytest.mark.fast
 def test_durations_read_as_people_say_them(seconds, text):
-    assert sweep.duration(seconds) == text
-    assert sweep.duration(seconds, about=False) == text.removeprefix("about ")
+    assert estimate.duration(seconds) == text
+    assert estimate.duration(seconds, about=False) == text.removeprefix("about ")
 
 
 def test_the_plan_says_seeds_in_words_the_demo_sets_it_builds_first_and_where_the_report_goes(tmp_path, capsys):
@@ -95,7 +95,7 @@ def test_the_plan_says_seeds_in_words_the_demo_sets_it_builds_first_and_where_th
 
 @pytest.mark.fast
 def test_a_missing_small_standard_set_names_the_2000_set_it_is_cut_from(tmp_path):
-    ds = sweep.DemoSet("push", "low", 200, tmp_path / "demos" / "push-low-200-seed0.npz")
+    ds = launch.DemoSet("push", "low", 200, tmp_path / "demos" / "push-low-200-seed0.npz")
     names = [p.name for p in ds.files_to_build()]
     assert names == ["push-low-2000-seed0.npz", "push-low-200-seed0.npz"]
     ds.path.parent.mkdir(parents=True)
@@ -136,7 +136,7 @@ def test_every_run_of_the_paper_plan_has_its_own_name(tmp_path):
     """235 runs (every experiment, 5 seeds): 235 names, each its cell and seed."""
     from experiments.train import compose
 
-    runs = sweep.plan_runs(sweep.names("experiment"), "paper", tmp_path / "runs")
+    runs = plan.plan_runs(plan.names("experiment"), "paper", tmp_path / "runs")
     cfgs = {}
     names = []
     for r in runs:

@@ -120,7 +120,7 @@ def test_a_sweep_targets_report_reads_the_store_the_sweep_wrote_to():
 
 @pytest.mark.fast
 def test_the_plan_scales_the_profiles_epoch_times_to_the_machine_it_runs_on():
-    from experiments.sweep import epoch_seconds, estimate_basis
+    from experiments.estimate import epoch_seconds, estimate_basis
 
     ref = {"update_ms": 10.0, "step_ms": 1.0, "cpu": "CPU A"}
     profile = {"epoch_s": {"default": 100, "gail": 20}, "probe_ref": ref, "update_share": {"default": 0.8, "gail": 0.25}}

@@ -11,7 +11,7 @@ import mlflow
 import pytest
 import yaml
 
-from experiments import sweep
+from experiments import launch, plan, sweep
 
 TAGS = ("caher.experiment", "caher.profile", "caher.cell", "caher.seed", "caher.algo", "caher.task",
         "caher.demo_quality", "caher.demo_count", "caher.ratio", "caher.action_l2", "caher.git_commit",
@@ -194,7 +194,7 @@ def test_cells_shared_by_table1_and_table2_are_planned_once(tmp_path, capsys):
     out = capsys.readouterr().out
     # 10 cells in table1, 10 in table2, ddpg and ddpg_her x 2 tasks shared
     assert "16 runs = 16 cells x 1 seed;" in out
-    runs = sweep.plan_runs(["table1", "table2"], "smoke", tmp_path / "runs")
+    runs = plan.plan_runs(["table1", "table2"], "smoke", tmp_path / "runs")
     by_cell = {r.cell: r for r in runs}
     assert len(by_cell) == len(runs) == 16
     assert by_cell["ddpg_her/push/none/n0/r-/l1"].experiments == ["table1", "table2"]
@@ -210,18 +210,18 @@ def test_a_plan_composes_each_run_as_caher_train_would_and_skips_cells_no_grid_o
     (same algo and task): a grid of one's own composes none of the built-in grids' cells."""
     from experiments import train
 
-    runs = sweep.plan_runs(["table1"], "quick", tmp_path / "runs")
+    runs = plan.plan_runs(["table1"], "quick", tmp_path / "runs")
     for r in runs:
         if r.seed == 2 and r.algo in ("td3_caher", "ddpgfd", "gail"):
             assert r.config() == train.compose([*r.overrides, f"seed={r.seed}"]), r.key
     assert {r.config().seed for r in runs} == {0, 1, 2}
     d = defs(tmp_path, seeds=(0,))
-    monkeypatch.setattr(sweep, "HERE", d)
+    monkeypatch.setattr(plan, "HERE", d)
     composed = []
     real = train.compose
     monkeypatch.setattr(train, "compose", lambda ov=(): composed.append(list(ov)) or real(ov))
-    sweep.composed.cache_clear()
-    runs = sweep.plan_runs(["tiny"], "tiny", tmp_path / "runs")
+    plan.composed.cache_clear()
+    runs = plan.plan_runs(["tiny"], "tiny", tmp_path / "runs")
     assert sorted(r.cell for r in runs) == ["td3_her/push/none/n0/r-/l0", "td3_her/reach/none/n0/r-/l0"]
     cells = [ov for ov in composed if any(o.startswith("algo=") for o in ov) and any(o.startswith("task=") for o in ov)
              and not any(o.startswith("train.") for o in ov)]  # a cell's overrides alone, not a run's
@@ -237,12 +237,12 @@ def test_a_defs_dir_copy_of_a_grid_with_fewer_axis_values_plans_those_cells_of_t
 
     full_dir = defs(tmp_path / "full", seeds=(0,), methods=("td3_caher",), counts=[20, 200])
     part_dir = defs(tmp_path / "part", seeds=(0,), methods=("td3_caher",), counts=[20])
-    monkeypatch.setattr(sweep, "BUILTIN", full_dir)
-    monkeypatch.setattr(sweep, "HERE", full_dir)
-    full = {r.key: r for r in sweep.plan_runs(["tiny"], "tiny", tmp_path / "runs")}
+    monkeypatch.setattr(plan, "BUILTIN", full_dir)
+    monkeypatch.setattr(plan, "HERE", full_dir)
+    full = {r.key: r for r in plan.plan_runs(["tiny"], "tiny", tmp_path / "runs")}
     assert {k.split("/")[3] for k in full} == {"n20", "n200"} and len(full) == 4
-    monkeypatch.setattr(sweep, "HERE", part_dir)
-    part = sweep.plan_runs(["tiny"], "tiny", tmp_path / "runs")
+    monkeypatch.setattr(plan, "HERE", part_dir)
+    part = plan.plan_runs(["tiny"], "tiny", tmp_path / "runs")
     assert len(part) == 2 and {r.cell.split("/")[3] for r in part} == {"n20"}
     for r in part:
         assert r.experiments == ["tiny"] and r.run_dir == full[r.key].run_dir
@@ -276,14 +276,14 @@ def test_submitit_local_preemption_requeues_the_job_and_it_resumes_into_the_same
 
     d = defs(tmp_path, epochs=4, seeds=(0,))
     (d / "tiny.yaml").write_text(yaml.safe_dump({"methods": ["td3_her"], "tasks": ["reach"], "axes": {}}))
-    monkeypatch.setattr(sweep, "HERE", d)
+    monkeypatch.setattr(plan, "HERE", d)
     uri = f"sqlite:///{tmp_path}/mlruns.db"
-    (r,) = sweep.plan_runs(["tiny"], "tiny", tmp_path / "runs", str(tmp_path / "data"))
-    sweep.init_store(uri, "caher-tiny")
+    (r,) = plan.plan_runs(["tiny"], "tiny", tmp_path / "runs", str(tmp_path / "data"))
+    launch.init_store(uri, "caher-tiny")
     log = tmp_path / "run.log"
-    job = sweep.TrainJob(sweep.command(r, "tiny", 1, uri, str(tmp_path / "data"), None, fresh=True),
-                         sweep.command(r, "tiny", 1, uri, str(tmp_path / "data"), None, resume=True),
-                         [str(r.run_dir)], str(log))
+    job = launch.TrainJob(launch.command(r, "tiny", 1, uri, str(tmp_path / "data"), None, fresh=True),
+                          launch.command(r, "tiny", 1, uri, str(tmp_path / "data"), None, resume=True),
+                          [str(r.run_dir)], str(log))
     ex = submitit.AutoExecutor(folder=tmp_path / "submitit", cluster="local")
     ex.update_parameters(timeout_min=15)
     handle = ex.submit(job)
@@ -360,11 +360,11 @@ def test_device_cuda_stacks_a_cells_seeds_and_reaches_every_command(tmp_path, ca
     assert "50 runs to train in 50 processes: one run each" in capsys.readouterr().out
     sweep.run_sweep(["table1", "profile=paper", f"runs_dir={tmp_path}/runs", "dry_run=true"])
     assert "device=" not in capsys.readouterr().out  # (the tmp path's name holds "device")
-    r = sweep.plan_runs(["table1"], "paper", tmp_path / "runs")[0]
-    assert not any(a.startswith("device=") for a in sweep.command(r, "paper", 1, "sqlite:///m.db", None, None, fresh=True))
+    r = plan.plan_runs(["table1"], "paper", tmp_path / "runs")[0]
+    assert not any(a.startswith("device=") for a in launch.command(r, "paper", 1, "sqlite:///m.db", None, None, fresh=True))
     r.device = "cuda"
     for how in ({"fresh": True}, {"resume": True}):
-        assert "device=cuda" in sweep.command(r, "paper", 1, "sqlite:///m.db", None, None, **how)
+        assert "device=cuda" in launch.command(r, "paper", 1, "sqlite:///m.db", None, None, **how)
 
 
 def test_device_cuda_without_a_gpu_is_one_line(tmp_path, sweep_cli):
@@ -388,15 +388,15 @@ def test_only_a_run_dir_is_ever_deleted(tmp_path):
     run = tmp_path / "a" / "b" / "s0"
     run.mkdir(parents=True)
     (run / "status.json").write_text("{}")
-    sweep.remove_run_dir(run)
+    launch.remove_run_dir(run)
     assert not run.exists()
     other = tmp_path / "a" / "keep"
     other.mkdir()
     (other / "notes.txt").write_text("mine")
-    with pytest.raises(sweep.SweepError, match="does not look like a caher-train run dir"):
-        sweep.remove_run_dir(other)
+    with pytest.raises(plan.SweepError, match="does not look like a caher-train run dir"):
+        launch.remove_run_dir(other)
     assert (other / "notes.txt").read_text() == "mine"
-    with pytest.raises(sweep.SweepError):
-        sweep.remove_run_dir(Path("/"))
+    with pytest.raises(plan.SweepError):
+        launch.remove_run_dir(Path("/"))
     with pytest.raises(TypeError, match="takes a list of run dirs"):
-        sweep.TrainJob(["x"], ["y"], str(run), str(tmp_path / "log"))
+        launch.TrainJob(["x"], ["y"], str(run), str(tmp_path / "log"))

@@ -11,7 +11,7 @@ import time
 import pytest
 import yaml
 
-from experiments import sweep
+from experiments import launch, sweep
 
 
 def _tiny_defs(tmp_path, epochs=1, seeds=(0,)):
@@ -56,8 +56,8 @@ def test_ctrl_c_while_the_demo_sets_are_built_says_nothing_started(tmp_path, mon
     def interrupted(*a, **k):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(sweep, "init_store", lambda *a: None)
-    monkeypatch.setattr(sweep, "build_demo_sets", interrupted)
+    monkeypatch.setattr(launch, "init_store", lambda *a: None)
+    monkeypatch.setattr(launch, "build_demo_sets", interrupted)
     monkeypatch.setattr(sys, "argv", ["caher-sweep", "table1", "profile=smoke", "only=td3_caher", "probe=false",
                                       f"runs_dir={tmp_path}/runs", f"data_dir={tmp_path}/data"])
     with pytest.raises(SystemExit) as e:

@@ -31,7 +31,7 @@ def test_sqlite_store_keeps_artifacts_beside_its_database(tmp_path, monkeypatch)
 
 
 def test_sweep_creates_the_experiment_with_the_same_root(tmp_path, monkeypatch):
-    from experiments.sweep import init_store
+    from experiments.launch import init_store
     import mlflow
 
     monkeypatch.chdir(tmp_path)

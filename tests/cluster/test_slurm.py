@@ -182,7 +182,7 @@ def test_a_sweep_through_time_limit_preemption_cancel_and_store_outage_equals_an
     A resubmit (the same caher-sweep) resumes the cancelled run and sends the long run's waiting records; then
     every run equals the same sweep run undisturbed (launcher=local), metric for metric, each epoch once, and no
     run is left RUNNING."""
-    from experiments import sweep
+    from experiments import launch, plan
 
     rng = random.Random(SEED)
     t_start = time.monotonic()
@@ -197,14 +197,14 @@ def test_a_sweep_through_time_limit_preemption_cancel_and_store_outage_equals_an
     epochs_long = a1 + a2 + o1 + 3 + math.ceil(35 / max(epoch_s, 0.2))
     epochs_short = 8
     d = fault_defs(tmp_path / "defs", epochs_long, epochs_short)
-    monkeypatch.setattr(sweep, "HERE", d)
-    planned = sweep.plan_runs(["faults_long", "faults_short"], PROFILE, tmp_path / "runs")
+    monkeypatch.setattr(plan, "HERE", d)
+    planned = plan.plan_runs(["faults_long", "faults_short"], PROFILE, tmp_path / "runs")
     by_algo_task = {(r.algo, r.cell.split("/")[1]): r for r in planned}
     long_dir = by_algo_task["td3_her", "push"].run_dir
     cancel_dir = by_algo_task["td3_her", "reach"].run_dir
     quiet_dir = by_algo_task["ddpg_her", "reach"].run_dir
     log_dir = tmp_path / "runs" / PROFILE / "_logs"
-    long_log = log_dir / sweep._log_name(by_algo_task["td3_her", "push"])
+    long_log = log_dir / launch._log_name(by_algo_task["td3_her", "push"])
     common = ["faults_long,faults_short", f"profile={PROFILE}", f"defs_dir={d}", "jobs=2", "probe=false"]
 
     # the undisturbed sweep
@@ -291,7 +291,7 @@ def test_a_sweep_through_time_limit_preemption_cancel_and_store_outage_equals_an
     again = run_python(*args, cwd=tmp_path, env=env, timeout=1800, check=True)
     t_again = time.monotonic()
     assert "to resume 2, to start 0" in again.stdout and "2 of 2 runs ended well" in again.stdout, again.stdout[-3000:]
-    assert resumed_from(log_dir / sweep._log_name(by_algo_task["td3_her", "reach"]), cancel_dir)[-1] >= b1
+    assert resumed_from(log_dir / launch._log_name(by_algo_task["td3_her", "reach"]), cancel_dir)[-1] >= b1
 
     # equal to the undisturbed sweep, metric for metric, each epoch once; nothing RUNNING, nothing waiting
     want = {(r.data.tags["caher.cell"], r.data.tags["caher.seed"]): r for r in store_runs(f"sqlite:///{ref}/mlruns.db",
