@@ -31,6 +31,8 @@ from pathlib import Path
 
 import yaml
 
+from caher import identity
+
 OPTIONS = {"profile": "verdicts", "committed": None, "max_seeds": "20", "budget_h": "12", "batch": "5",
            "jobs": "0", "dry_run": "false", "runs_dir": "runs", "data_dir": None, "tracking_uri": None,
            "state": None, "alpha": "0.05"}
@@ -43,16 +45,20 @@ class DecideError(Exception):
 
 
 @dataclass
-class Cell:
-    """A grid cell that a batch grows: its key, the seeds it has and will have, the readings an epoch the new
+class Growth:
+    """A grid cell that a batch grows: the cell, the seeds it has and will have, the readings an epoch the new
     seeds take, the process minutes per seed, and the claims it is grown for."""
 
-    key: str
+    cell: identity.Cell
     have: int
     want: int
     readings: int = 1
     seed_minutes: float = float("nan")
     claims: list[str] = field(default_factory=list)
+
+    @property
+    def key(self) -> str:
+        return str(self.cell)
 
     @property
     def minutes(self) -> float:
@@ -61,22 +67,17 @@ class Cell:
         return (self.want - self.have) * self.seed_minutes * reading_cost(self.readings)
 
 
-def overrides_of(cell: str) -> list[str]:
-    """The Hydra overrides of a cell key (caher.identity.cell_key: algo/task/quality/n<count>/r<ratio>/l<λ>)."""
-    algo, task, quality, n, r, lam = cell.split("/")
-    out = [f"algo={algo}", f"task={task}", f"actor.action_l2={lam[1:]}"]
-    if quality != "none":
-        out += [f"demos.quality={quality}", f"demos.count={n[1:]}", f"demos.ratio='{r[1:]}'"]
-    return out
+def overrides_of(cell: identity.Cell) -> list[str]:
+    """The Hydra overrides of a cell (its record's, caher.identity.Cell.overrides)."""
+    return cell.overrides()
 
 
-def experiment_of(cell: str) -> dict:
-    """A one-cell experiment (experiments/sweeps/<name>.yaml's form) for ``cell``."""
-    algo, task, quality, n, r, lam = cell.split("/")
-    axes = {"actor.action_l2": [float(lam[1:]) if "." in lam else int(lam[1:])]}
-    if quality != "none":
-        axes.update({"demos.quality": [quality], "demos.count": [int(n[1:])], "demos.ratio": [r[1:]]})
-    return {"reproduces": f"seeds added to {cell} (caher-sweep decide)", "methods": [algo], "tasks": [task],
+def experiment_of(cell: identity.Cell) -> dict:
+    """A one-cell experiment (experiments/sweeps/<name>.yaml's form) for ``cell``: its record's settings as the
+    grid's methods, tasks and axes."""
+    axes = {k: [v] for k, v in cell.settings().items()}
+    methods, tasks = axes.pop("algo"), axes.pop("task")
+    return {"reproduces": f"seeds added to {cell} (caher-sweep decide)", "methods": methods, "tasks": tasks,
             "axes": axes}
 
 
@@ -158,11 +159,11 @@ def look(df, per_run, states: dict, max_n: int, alpha: float) -> dict:
 
 # ---- the plan -----------------------------------------------------------------------------------------------
 
-def plan(read: dict, max_n: int, budget_min: float, batch: int) -> tuple[dict[str, Cell], list[str]]:
+def plan(read: dict, max_n: int, budget_min: float, batch: int) -> tuple[dict[identity.Cell, Growth], list[str]]:
     """The cells of the next batch and a line per claim saying why it is or is not in it."""
     from reports.needs import claim_need, part_need
 
-    cells: dict[str, Cell] = {}
+    cells: dict[identity.Cell, Growth] = {}
     lines, spent = [], 0.0
     todo = []
     for name, (v, s) in read.items():
@@ -185,12 +186,13 @@ def plan(read: dict, max_n: int, budget_min: float, batch: int) -> tuple[dict[st
     for _, name, need, parts in sorted(todo, key=lambda t: t[0]):
         grow = {}
         for p in parts:
-            for cell, have, m in zip(p.cells, (p.n_a, p.n_b), p.seed_minutes):
-                if not cell:
+            for key, have, m in zip(p.cells, (p.n_a, p.n_b), p.seed_minutes):
+                if not key:
                     continue
-                c = cells.get(cell) or grow.get(cell) or Cell(cell, have, have, 1, m)
+                cell = identity.Cell.parse(key)  # the tidy table's cell column, read once here
+                c = cells.get(cell) or grow.get(cell) or Growth(cell, have, have, 1, m)
                 want = min(max_n, max(c.want, have + batch))
-                grow[cell] = Cell(cell, c.have, want, max(c.readings, need.readings), m, c.claims)
+                grow[cell] = Growth(cell, c.have, want, max(c.readings, need.readings), m, c.claims)
         cost = sum(c.minutes for c in grow.values()) - sum(cells[k].minutes for k in grow if k in cells)
         if spent + cost > budget_min:
             lines.append(f"  over the budget: {name}: this batch would cost {cost / 60:.1f} core-hours more")
@@ -201,11 +203,11 @@ def plan(read: dict, max_n: int, budget_min: float, batch: int) -> tuple[dict[st
             cells[k] = c
         lines.append(f"  planned: {name}: about {need.seeds} seeds a side at {need.readings} reading"
                      f"{'s' if need.readings > 1 else ''} an epoch in the end; this batch grows "
-                     f"{', '.join(sorted(grow))}")
+                     f"{', '.join(sorted(map(str, grow)))}")
     return cells, lines
 
 
-def print_plan(cells: dict[str, Cell], lines: list[str], budget_min: float, jobs: int) -> None:
+def print_plan(cells: dict[identity.Cell, Growth], lines: list[str], budget_min: float, jobs: int) -> None:
     total = sum(c.minutes for c in cells.values())
     print(f"caher-sweep decide: {len(cells)} cell{'s' if len(cells) != 1 else ''} to grow, "
           f"{sum(c.want - c.have for c in cells.values())} runs, about {total / 60:.1f} core-hours "
@@ -221,13 +223,12 @@ def print_plan(cells: dict[str, Cell], lines: list[str], budget_min: float, jobs
 
 # ---- one batch ----------------------------------------------------------------------------------------------
 
-def train(cells: dict[str, Cell], o: dict, committed: Path) -> None:
+def train(cells: dict[identity.Cell, Growth], o: dict, committed: Path) -> None:
     """Train each cell's new seeds through caher-sweep (the profile's settings, those seeds, the readings), and
     export them to ``<committed>/decide/<cell>/runs.csv``."""
-    from experiments.plan import load_yaml
-    from experiments.sweep import run_sweep
+    from experiments import sweep
 
-    base = load_yaml("profile", o["profile"])
+    base = sweep.load_yaml("profile", o["profile"])
     for c in cells.values():
         with tempfile.TemporaryDirectory(prefix="caher-decide-") as tmp:
             d = Path(tmp)
@@ -236,22 +237,22 @@ def train(cells: dict[str, Cell], o: dict, committed: Path) -> None:
             extra = [f"train.evals_per_epoch={c.readings}"] if c.readings > 1 else []
             prof["overrides"] = [*base.get("overrides", []), *extra]
             (d / "profiles" / f"{o['profile']}.yaml").write_text(yaml.safe_dump(prof))
-            (d / "decide_cell.yaml").write_text(yaml.safe_dump(experiment_of(c.key)))
+            (d / "decide_cell.yaml").write_text(yaml.safe_dump(experiment_of(c.cell)))
             args = ["decide_cell", f"defs_dir={d}", f"profile={o['profile']}", f"jobs={o['jobs']}",
                     f"runs_dir={o['runs_dir']}"]
             args += [f"{k}={o[k]}" for k in ("data_dir", "tracking_uri") if o[k]]
-            run_sweep(args)
+            sweep.run_sweep(args)
         out = committed / "decide" / c.key.replace("/", "+").replace(":", "-") / "runs.csv"
         out.parent.mkdir(parents=True, exist_ok=True)
-        export(o, c.key, out)
+        export(o, c.cell, out)
 
 
-def export(o: dict, cell: str, out: Path) -> None:
+def export(o: dict, cell: identity.Cell, out: Path) -> None:
     from reports import gather
     from caher.identity import DEFAULT_TRACKING_URI
 
     df, _ = gather.gather(o["profile"], o["tracking_uri"] or DEFAULT_TRACKING_URI)
-    df = df[(df["cell"] == cell) & gather.is_finished(df["status"])]
+    df = df[(df["cell"] == str(cell)) & gather.is_finished(df["status"])]
     gather.write_csv(df, out)
     print(f"{out}: {df['run_id'].nunique()} runs of {cell}")
 

@@ -5,6 +5,7 @@ import json
 
 import pytest
 
+from caher.identity import Cell
 from experiments import decide
 from reports import gather, synthetic
 
@@ -23,12 +24,17 @@ def committed(tmp_path_factory):
 
 
 def test_a_cell_key_and_its_one_cell_experiment_agree():
-    from experiments.plan import cell_overrides
+    from caher.identity import cell_key
+    from experiments.train import compose
+    from experiments.sweep import cell_overrides
 
-    for cell in ("td3_caher/push/high/n2000/r1:1/l1", "ddpg/pick_and_place/none/n0/r-/l1"):
+    for key in ("td3_caher/push/high/n2000/r1:1/l1", "ddpg/pick_and_place/none/n0/r-/l1",
+                "td3_caher/pick_and_place/low/n200/r1:3/l0.5"):
+        cell = Cell.parse(key)
         exp = decide.experiment_of(cell)
         (ov,) = cell_overrides(exp)
         assert sorted(ov) == sorted(decide.overrides_of(cell)), (ov, decide.overrides_of(cell))
+        assert cell_key(compose(ov)) == key  # the grid it writes trains the cell it was given
 
 
 def test_the_first_look_is_the_committed_runs_and_a_rerun_takes_no_new_look(committed):
@@ -45,6 +51,7 @@ def test_the_plan_stays_in_the_caps_and_says_why_a_claim_is_left(committed, caps
     read = decide.look(df, per_run, {}, max_n=20, alpha=0.05)
     cells, lines = decide.plan(read, max_n=20, budget_min=600.0, batch=5)
     assert all(c.want <= 20 and c.want - c.have <= 5 for c in cells.values())
+    assert cells and all(type(k) is Cell and c.cell == k and c.key == str(k) for k, c in cells.items())
     assert sum(c.minutes for c in cells.values()) <= 600.0
     assert len(lines) == len(read)  # one line per claim: planned, decided, or why not
     assert not decide.plan(read, max_n=20, budget_min=0.0, batch=5)[0]  # no budget, no cells
