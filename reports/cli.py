@@ -371,10 +371,14 @@ def _clips(args) -> None:
 
 
 def known_profiles() -> list[str]:
-    """The profiles of the checkout's sweeps (experiments/sweeps/profiles, experiments/presets_screen/profiles)."""
-    import experiments
+    """The profiles of the checkout's sweeps (experiments/sweeps/profiles, experiments/presets_screen/profiles):
+    their YAML files are read as data, found beside the package without importing it (reports sit below it)."""
+    from importlib.util import find_spec
 
-    base = Path(experiments.__file__).parent
+    spec = find_spec("experiments")
+    if spec is None or not spec.origin:
+        return []
+    base = Path(spec.origin).parent
     return sorted({f.stem for d in ("sweeps/profiles", "presets_screen/profiles") for f in (base / d).glob("*.yaml")})
 
 
