@@ -226,9 +226,10 @@ def print_plan(cells: dict[identity.Cell, Growth], lines: list[str], budget_min:
 def train(cells: dict[identity.Cell, Growth], o: dict, committed: Path) -> None:
     """Train each cell's new seeds through caher-sweep (the profile's settings, those seeds, the readings), and
     export them to ``<committed>/decide/<cell>/runs.csv``."""
-    from experiments import sweep
+    from experiments.plan import load_yaml
+    from experiments.sweep import run_sweep
 
-    base = sweep.load_yaml("profile", o["profile"])
+    base = load_yaml("profile", o["profile"])
     for c in cells.values():
         with tempfile.TemporaryDirectory(prefix="caher-decide-") as tmp:
             d = Path(tmp)
@@ -241,7 +242,7 @@ def train(cells: dict[identity.Cell, Growth], o: dict, committed: Path) -> None:
             args = ["decide_cell", f"defs_dir={d}", f"profile={o['profile']}", f"jobs={o['jobs']}",
                     f"runs_dir={o['runs_dir']}"]
             args += [f"{k}={o[k]}" for k in ("data_dir", "tracking_uri") if o[k]]
-            sweep.run_sweep(args)
+            run_sweep(args)
         out = committed / "decide" / c.key.replace("/", "+").replace(":", "-") / "runs.csv"
         out.parent.mkdir(parents=True, exist_ok=True)
         export(o, c.cell, out)

@@ -26,7 +26,7 @@ def committed(tmp_path_factory):
 def test_a_cell_key_and_its_one_cell_experiment_agree():
     from caher.identity import cell_key
     from experiments.train import compose
-    from experiments.sweep import cell_overrides
+    from experiments.plan import cell_overrides
 
     for key in ("td3_caher/push/high/n2000/r1:1/l1", "ddpg/pick_and_place/none/n0/r-/l1",
                 "td3_caher/pick_and_place/low/n200/r1:3/l0.5"):
