@@ -68,6 +68,20 @@ class LossMeans:
         return {k: float(v.cpu().reshape(-1)[j]) / self.counts[k] for k, v in self.sums.items()}
 
 
+def update_cycle(agent: Agent, steps, after=None) -> LossMeans:
+    """A cycle's gradient steps (Algorithm 1, lines 20-26) and then its end (``Agent.end_cycle``), for one seed's
+    agent or K seeds' stacked one (caher.stacked): ``steps`` yields (context, prepared batch); ``after(context,
+    info)`` sees each step's info (prioritised replay learns from it). The mean of each logged loss."""
+    means = LossMeans()
+    for ctx, tb in steps:
+        info = agent.update(tb)
+        if after is not None:
+            after(ctx, info)
+        means.add(info)
+    agent.end_cycle()
+    return means
+
+
 class OffPolicy:
     """TD3/DDPG + HER (+ demos, + curiosity, + lambda_h, + action loss), all by config switches.
 
@@ -173,12 +187,7 @@ class OffPolicy:
         """``n_updates`` gradient steps (Algorithm 1, lines 20-26), then the end of the cycle (``Agent.end_cycle``)."""
         if n_updates <= 0:
             return {}
-        means = LossMeans()
-        for batch, tb in self.batches(n_updates):
-            info = self.agent.update(tb)
-            self.replay.after_update(batch, info)
-            means.add(info)
-        self.agent.end_cycle()
+        means = update_cycle(self.agent, self.batches(n_updates), self.replay.after_update)
         return {**means.of_seed(), **self.replay.stats()}
 
     def end_epoch(self) -> dict[str, float]:

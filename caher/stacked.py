@@ -19,12 +19,13 @@ the step is the sum of the seeds' losses, so each seed's gradient is that of its
 from __future__ import annotations
 
 import copy
+from typing import Iterator, Protocol
 
 import numpy as np
 import torch
 
 from .agent import Agent, _adam, bc_loss
-from .algos import LossMeans, OffPolicy
+from .algos import Algorithm, OffPolicy, update_cycle
 from .collect import StackedNumpyPolicy
 from .networks import StackedActor, StackedCritics, StackedParam
 
@@ -185,9 +186,51 @@ class StackedAgent(Agent):
                                   np.asarray(owner, np.int64))
 
 
+class Learners(Protocol):
+    """What the trainer's loop (caher.trainer.Trainer) drives: its K seeds' algorithms as one, ``Alone`` for
+    K = 1 (any ``Algorithm``, its own single-seed networks: batched and single matmuls differ in the last bits on
+    some CPUs) or ``SeedStack`` for K > 1 (their networks stacked)."""
+
+    def train(self, n_updates: int) -> list[dict[str, float]]:
+        """A cycle's updates of every seed (Algorithm 1, lines 20-26); each seed's metrics."""
+
+    def policy(self, owner: list[int]):
+        """The collection policy; row ``i`` of a step's batch acted on by seed ``owner[i]``."""
+
+    def parameters(self) -> Iterator[torch.Tensor]:
+        """Every trained parameter (checked finite once per epoch)."""
+
+    def pull(self) -> None:
+        """The seeds' own algorithms' state into the learners (at start, after a restore)."""
+
+    def push(self) -> None:
+        """The learners' state back into each seed's own algorithm (before its checkpoint and policy file)."""
+
+
+class Alone:
+    """One seed's algorithm as the loop drives seeds: ``Learners`` for K = 1."""
+
+    def __init__(self, algo: Algorithm):
+        self.algo = algo
+
+    def train(self, n_updates: int) -> list[dict[str, float]]:
+        return [self.algo.train(n_updates)]
+
+    def policy(self, owner: list[int]):
+        return self.algo.collection_policy()
+
+    def parameters(self):
+        return self.algo.parameters()
+
+    def pull(self) -> None:
+        pass  # nothing stacked: the algorithm is its own state
+
+    push = pull
+
+
 class SeedStack:
     """K seeds' ``OffPolicy`` s (replay, normalisers, prioritiser, generators) and their stacked learner ``agent``:
-    what the trainer's loop trains for K > 1 (``caher.trainer.Alone`` is one seed's algorithm, same methods)."""
+    ``Learners`` for K > 1."""
 
     def __init__(self, algos: list[OffPolicy], bf16_mode: str = "cast"):
         self.algos = algos
@@ -201,10 +244,8 @@ class SeedStack:
             return [{} for _ in self.algos]
         keys = ("x", "x2", "action", "reward", "is_demo")
         per_seed = [[tb for _, tb in algo.batches(n_updates)] for algo in self.algos]
-        means = LossMeans()
-        for i in range(n_updates):
-            means.add(self.agent.update({k: torch.stack([b[i][k] for b in per_seed]) for k in keys}))
-        self.agent.end_cycle()
+        stacked = ((None, {k: torch.stack([b[i][k] for b in per_seed]) for k in keys}) for i in range(n_updates))
+        means = update_cycle(self.agent, stacked)
         for algo in self.algos:
             algo.agent.updates = self.agent.updates
         return [{**means.of_seed(j), **algo.replay.stats()} for j, algo in enumerate(self.algos)]

@@ -1,12 +1,13 @@
 """The training loop: epochs of collection cycles and updates, deterministic evaluation, logging,
 checkpoints, for K seeds of one config in one process (``train.seeds_per_process``, K = 1 by default;
 docs/stacked.md). Each seed is a ``SeedRun`` (its algorithm, run dir, MLflow run, checkpoint); the
-algorithms train as ``Alone`` (K = 1, any impl) or as one ``caher.stacked.SeedStack`` (K > 1, their
-networks stacked). ``resume`` continues a run from its checkpoints into the same MLflow runs.
+algorithms train behind ``caher.stacked.Learners``: ``Alone`` (K = 1, any impl) or one ``SeedStack`` (K > 1,
+their networks stacked). ``resume`` continues a run from its checkpoints into the same MLflow runs.
 
 One gradient step of a run, from ``caher-train`` (experiments/train.py): ``Trainer.run`` ->
-``collect_and_update`` -> ``Alone.train`` -> ``OffPolicy.train`` (caher/algos.py) -> ``Agent.update``
-(caher/agent.py); K > 1: ``SeedStack.train`` (caher/stacked.py) -> ``Agent.update`` on the stacked networks.
+``collect_and_update`` -> ``Alone.train`` -> ``OffPolicy.train`` -> ``update_cycle`` (caher/algos.py) -> ``Agent.update``
+(caher/agent.py); K > 1: ``SeedStack.train`` (caher/stacked.py) -> ``update_cycle`` -> ``Agent.update`` on the
+stacked networks.
 """
 
 from __future__ import annotations
@@ -37,7 +38,7 @@ from .identity import (CHECKPOINT_FILE, CONFIG_FILE, EVAL_FILE, JOB_FILE, POLICY
                        resumable)
 from .smoothing import ema_step
 from .schedule import action_jitter, cycle_sizes, eval_seed, mid_cycles, rate, train_seed
-from .stacked import SeedStack
+from .stacked import Alone, Learners, SeedStack
 from .tracking import Tracker, run_name, run_tags
 from .validate import check_seeds_per_process
 
@@ -333,27 +334,6 @@ def outcome(seats: list[SeedRun], stop: "StopSignal", resume_at: Path):
             s.tracker.end(status)
 
 
-class Alone:
-    """One seed's algorithm as the loop drives seeds (the methods of ``caher.stacked.SeedStack``, for K = 1)."""
-
-    def __init__(self, algo: algos.Algorithm):
-        self.algo = algo
-
-    def train(self, n_updates: int) -> list[dict[str, float]]:
-        return [self.algo.train(n_updates)]
-
-    def policy(self, owner: list[int]):
-        return self.algo.collection_policy()
-
-    def parameters(self):
-        return self.algo.parameters()
-
-    def pull(self) -> None:
-        pass  # nothing stacked: the algorithm is its own state
-
-    push = pull
-
-
 class Trainer:
     """K seeds (``train.seeds_per_process``) of ``cfg``, seeds ``cfg.seed`` .. ``cfg.seed + K - 1``, in one loop:
     each epoch's step done for all K, each seed's files and MLflow run as in a run alone. K = 1 writes to
@@ -385,7 +365,7 @@ class Trainer:
         rest = [algos.build(c, self.spec, self.reward_fn, self.device, demos, demo_store=first.demo_store) for c in cfgs[1:]]
         self.seats = [SeedRun(c, d, a, ck, self.device, self.demo_ident, self.tuner)
                       for c, d, a, ck in zip(cfgs, dirs, [first, *rest], cks)]
-        self.stack = Alone(first) if self.k == 1 else SeedStack([s.algo for s in self.seats], bf16_mode)
+        self.stack: Learners = Alone(first) if self.k == 1 else SeedStack([s.algo for s in self.seats], bf16_mode)
         self.episode_policy = self.stack.policy([0]) is not None  # else the algorithm acts step by step (GAIL)
         self.vector_mode = resolve_vector_mode(t.vector_env, self.k * self.cycles[0], episode_policy=self.episode_policy)
         self.train_envs, self.eval_envs = self._make_envs(env_id)
