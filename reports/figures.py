@@ -89,9 +89,18 @@ def _band(ax, xs, m: np.ndarray, color: str, label: str):
         ax.fill_between(xs, lo, hi, color=color, alpha=0.18, lw=0)
 
 
+FETCH_ACTION_DIMS = 4  # the Fetch tasks' action: dx, dy, dz, gripper
+
+
+def lam_units(lam: str, sep: str = " ") -> str:
+    """λ in both units: as it ran (``actor.action_l2``, the HER code's λ · mean(π(s)²) over the batch and the 4
+    action dimensions; reports.paper.ACTION_LOSS_FORM) and as eq. 17's λ · ‖π(s)‖² per sample reads it, λ/4."""
+    return f"λ = {lam}{sep}(λ‖π‖² per sample: {float(lam) / FETCH_ACTION_DIMS:g})"
+
+
 def _lam_label(lam: str, runs) -> str:
     r = runs[runs["action_l2"] == lam]
-    return f"λ = {lam} ({len(r)} seed{'s' if len(r) != 1 else ''}, {int(r['episodes'].min())} episodes each)"
+    return f"{lam_units(lam)}, {len(r)} seed{'s' if len(r) != 1 else ''}, {int(r['episodes'].min())} episodes each"
 
 
 def trajectories(fig: Figure, steps: dict, runs, out: Path, formats=("png", "pdf")) -> list[Path]:
@@ -127,7 +136,7 @@ def speeds(fig: Figure, steps: dict, runs, out: Path, formats=("png", "pdf")) ->
     for ax, lam, tag in zip(axes[0], lams, "abcdefgh"):
         v = steps[lam]["speed"]
         _band(ax, np.arange(v.shape[1]), v, _lam_color(lam), _lam_label(lam, runs))
-        ax.set_title(f"({tag}) λ = {lam}", fontsize=10)
+        ax.set_title(f"({tag}) {lam_units(lam, chr(10))}", fontsize=10)
         ax.set_xlabel("step")
     axes[0][0].set_ylabel("object speed (m/s)")
     top = max(float(steps[lam]["speed"].max()) for lam in lams)
@@ -157,7 +166,7 @@ def smoothness(fig: Figure, runs, jitter: dict, cfg: StatsConfig, out: Path, for
             ax.errorbar([i], [p], yerr=err, fmt="o", color=_lam_color(lam), capsize=4, ms=6)
             ax.scatter(np.full(len(x), i + 0.18), x, color=_lam_color(lam), s=10, alpha=0.5)
         ax.set_xticks(range(len(lams)))
-        ax.set_xticklabels([f"λ = {lam}" for lam in lams])
+        ax.set_xticklabels([lam_units(lam, "\n") for lam in lams], fontsize=8)
         ax.set_title(title, fontsize=10)
         ax.set_ylim(bottom=0)
     n = runs.groupby("action_l2").size()

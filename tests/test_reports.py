@@ -238,6 +238,26 @@ def test_smoothness_of_known_paths():
 
 
 @pytest.mark.fast
+def test_figure_15_names_lambda_in_both_units(tmp_path, monkeypatch):
+    """The λ grid ran the HER code's λ · mean(π²) over 4 action dims; each panel also gives eq. 17's per-sample
+    weight λ/4, so a reader of λ‖π(s)‖² finds the setting."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from reports import figures
+
+    fig = next(f for f in FIGURES if f.kind == "speed")
+    rng = np.random.default_rng(0)
+    steps = {lam: {"speed": rng.random((2, 50))} for lam in ("0", "1", "5", "10")}
+    runs = pd.DataFrame({"action_l2": ["0", "0", "1", "1", "5", "5", "10", "10"], "episodes": [20] * 8})
+    titles = []
+    monkeypatch.setattr(figures, "save", lambda f, path, formats: titles.extend(a.get_title() for a in f.axes))
+    figures.speeds(fig, steps, runs, tmp_path)
+    assert titles == ["(a) λ = 0\n(λ‖π‖² per sample: 0)", "(b) λ = 1\n(λ‖π‖² per sample: 0.25)",
+                      "(c) λ = 5\n(λ‖π‖² per sample: 1.25)", "(d) λ = 10\n(λ‖π‖² per sample: 2.5)"]
+
+
+@pytest.mark.fast
 def test_trajectory_table_round_trip_and_per_run_smoothness(tmp_path):
     recs = synthetic.records(seeds=(0, 1, 2), epochs=4, only={"lambda"})
     table = synthetic.trajectory_frame(recs)
