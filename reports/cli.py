@@ -81,6 +81,8 @@ def parser() -> argparse.ArgumentParser:
     c.add_argument("--at", help="instead: one row per cell, its success at these epochs with an interval, e.g. 5,10,15,20")
     c.add_argument("--window", type=int, default=1, help="with --at: each seed's mean over this many epochs ending "
                                                          "there (default %(default)s)")
+    c.add_argument("--against", metavar="CELL", help="with --at: also every cell minus this one at the last epoch "
+                                                     "given, with its interval and what it decides")
     size = argparse.ArgumentParser(add_help=False)
     size.add_argument("--eval-seed", type=int, help="the episode's reset seed (default: the trainer's seed of eval "
                                                     "episode 0 of the run's last epoch, caher.schedule.eval_seed)")
@@ -304,8 +306,18 @@ def _curves(args) -> None:
         from .stats import StatsConfig
         from .tables import epochs_table_md
 
-        print(epochs_table_md(df, [int(e) for e in _span(args.at)], StatsConfig(), args.window))
+        at = [int(e) for e in _span(args.at)]
+        print(epochs_table_md(df, at, StatsConfig(), args.window))
+        if args.against:
+            from .tables import against_md
+
+            try:
+                print("\n" + against_md(df, args.against, at[-1], StatsConfig(), args.window))
+            except ValueError as e:
+                raise ReportError(str(e)) from None
         return
+    if args.against:
+        raise ReportError("--against needs --at (the epochs to compare at), e.g. --at 30 --window 3")
     print(seed_curves_md(df, args.threshold))
 
 

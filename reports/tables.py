@@ -534,20 +534,59 @@ def seed_curves_md(df: pd.DataFrame, threshold: float = 0.9) -> str:
     return "\n".join(out)
 
 
+def _epochs(e: int, window: int) -> str:
+    return f"epoch {e}" if window == 1 else f"epochs {e - window + 1}-{e}"
+
+
+def window_means(rows: pd.DataFrame, e: int, window: int) -> pd.Series:
+    """Each seed's raw eval success averaged over the ``window`` epochs ending at epoch ``e``; seeds that have
+    not logged all of them are left out."""
+    wide = rows.pivot_table(index="seed", columns="epoch", values="success", aggfunc="first")
+    span = [c for c in wide.columns if e - window < c <= e]
+    if len(span) != window:
+        return pd.Series([], dtype=float)
+    return wide[span].mean(axis=1)[wide[span].notna().all(axis=1)]
+
+
+def against_md(df: pd.DataFrame, ref: str, e: int, cfg, window: int = 1) -> str:
+    """Every cell against the cell ``ref`` at epoch ``e`` (each seed's mean over the ``window`` epochs ending
+    there): the difference of the aggregates with its ``cfg.ci`` interval (reports.stats.difference, the seeds
+    independent) and what it decides: higher or lower where the interval excludes 0, else no decided difference."""
+    from .stats import difference, difference_method
+
+    cells = dict(tuple(df.sort_values(["cell", "seed", "epoch"]).groupby("cell", sort=True)))
+    if ref not in cells:
+        raise ValueError(f"--against {ref}: no such cell among {len(cells)} ({', '.join(sorted(cells)[:4])}"
+                         f"{' ...' if len(cells) > 4 else ''})")
+    y = window_means(cells[ref], e, window).to_numpy(float)
+    out = [f"against `{ref}`, {_epochs(e, window)}:", "",
+           "| cell | difference [95 % interval] | seeds | method | decides |", "|---|---|---|---|---|"]
+    for cell, rows in cells.items():
+        if cell == ref:
+            continue
+        x = window_means(rows, e, window).to_numpy(float)
+        if len(x) < 2 or len(y) < 2:
+            out.append(f"| `{cell}` | - | {len(x)} vs {len(y)} | - | too few seeds |")
+            continue
+        p, lo, hi = difference(x, y, cfg)
+        says = "higher" if lo > 0 else "lower" if hi < 0 else "no decided difference"
+        out.append(f"| `{cell}` | {p:+.3f} [{lo:+.3f}, {hi:+.3f}] | {len(x)} vs {len(y)} | "
+                   f"{difference_method(len(x), len(y), cfg)} | {says} |")
+    return "\n".join(out)
+
+
 def epochs_table_md(df: pd.DataFrame, at: list[int], cfg, window: int = 1) -> str:
     """Success at the given epochs, one row per cell: the aggregate over the cell's seeds (the mean below
     ``cfg.iqm_from`` seeds, the IQM from it up) and its ``cfg.ci`` interval (reports.stats.interval), of each
     seed's raw eval success averaged over the ``window`` epochs ending at the epoch; n = seeds that reached it."""
     from .stats import interval
 
-    head = "| cell | " + " | ".join(f"epoch {e}" if window == 1 else f"epochs {e - window + 1}-{e}" for e in at) + " |"
+    head = "| cell | " + " | ".join(_epochs(e, window) for e in at) + " |"
     out = [head, "|---|" + "---|" * len(at)]
     for cell, rows in df.sort_values(["cell", "seed", "epoch"]).groupby("cell", sort=True):
-        wide = rows.pivot_table(index="seed", columns="epoch", values="success", aggfunc="first")
         cols = []
         for e in at:
-            span = [c for c in wide.columns if e - window < c <= e]
-            x = wide[span].mean(axis=1)[wide[span].notna().all(axis=1)] if len(span) == window else pd.Series([], dtype=float)
+            x = window_means(rows, e, window)
             if x.empty:
                 cols.append("-")
                 continue

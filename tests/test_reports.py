@@ -611,3 +611,26 @@ def test_epochs_table_gives_each_cells_success_at_the_epochs_with_a_t_interval_o
     assert windowed[0] == "| cell | epochs 2-3 |" and windowed[2].startswith("| `a/push` | 0.60 [")  # (0.5+0.7+0.6)/3
     peer = pd.DataFrame([{"cell": "", "algo": "sb3_ddpg_her", "task": "push", "seed": 0, "epoch": 1, "success": 0.1}])
     assert epochs_table_md(peer, [1], StatsConfig()).splitlines()[2] == "| `sb3_ddpg_her/push` | 0.10 (n=1) |"
+
+
+@pytest.mark.fast
+def test_curves_against_a_cell_gives_each_difference_its_interval_and_what_it_decides(tmp_path, capsys):
+    """caher-report curves --at E --window W --against CELL: each seed's mean over the window, every other cell
+    minus CELL by reports.stats.difference, and higher / lower only where the interval excludes 0."""
+    from reports.stats import StatsConfig, difference
+
+    finals = {"ref": [0.60, 0.62, 0.58, 0.61, 0.59], "up": [0.90, 0.92, 0.88, 0.91, 0.89],
+              "same": [0.55, 0.66, 0.60, 0.57, 0.63]}
+    rows = pd.DataFrame([{"cell": c, "algo": c, "task": "push", "seed": s, "epoch": e, "success": v + (e - 2) * 0.01}
+                         for c, vs in finals.items() for s, v in enumerate(vs) for e in (1, 2, 3)])
+    md = tables.against_md(rows, "ref", 3, StatsConfig(), window=3).splitlines()
+    assert md[0] == "against `ref`, epochs 1-3:"
+    for line, cell, says in ((md[4], "same", "no decided difference"), (md[5], "up", "higher")):
+        p, lo, hi = difference(np.array(finals[cell]), np.array(finals["ref"]), StatsConfig())
+        assert line == f"| `{cell}` | {p:+.3f} [{lo:+.3f}, {hi:+.3f}] | 5 vs 5 | Yuen's trimmed t | {says} |"
+    assert difference(np.array(finals["up"]), np.array(finals["ref"]), StatsConfig())[1] > 0.25
+    csv = tmp_path / "runs.csv"
+    rows.assign(status="FINISHED", run_id=rows["cell"] + "-" + rows["seed"].astype(str)).to_csv(csv, index=False)
+    assert main(["curves", "--from", str(csv), "--at", "3", "--against", "nope"]) != 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--against nope: no such cell among 3" in err[0], err
