@@ -242,10 +242,32 @@ def train(cells: dict[identity.Cell, Growth], o: dict, committed: Path) -> None:
             args = ["decide_cell", f"defs_dir={d}", f"profile={o['profile']}", f"jobs={o['jobs']}",
                     f"runs_dir={o['runs_dir']}"]
             args += [f"{k}={o[k]}" for k in ("data_dir", "tracking_uri") if o[k]]
-            run_sweep(args)
+            run_sweep(args, rerun=rerun_command(o, committed))
         out = committed / "decide" / c.key.replace("/", "+").replace(":", "-") / "runs.csv"
         out.parent.mkdir(parents=True, exist_ok=True)
         export(o, c.cell, out)
+
+
+def rerun_command(o: dict, committed: Path) -> str:
+    """This command as its sweeps' hints print it (a stop's, a failure's: rerunning it resumes the batch), to copy
+    into a shell in any folder: ``committed=`` and every option not at its default, each path absolute."""
+    import os
+    import shlex
+
+    from caher.tracking import absolute_uri, redact
+
+    words = ["caher-sweep", "decide"]
+    for k, v in o.items():
+        if k == "dry_run" or v is None or v == OPTIONS[k]:
+            continue
+        if k == "committed":
+            v = str(committed)
+        elif k in ("runs_dir", "data_dir", "state"):
+            v = os.path.abspath(Path(v).expanduser())
+        elif k == "tracking_uri":
+            v = redact(absolute_uri(v))
+        words.append(f"{k}={v}")
+    return shlex.join(words)
 
 
 def export(o: dict, cell: identity.Cell, out: Path) -> None:
@@ -320,8 +342,14 @@ def run(argv: list[str]) -> dict:
 def main(argv: list[str]) -> None:
     import sys
 
+    from experiments.launch import SweepStopped
+    from experiments.plan import SweepError
+
     try:
         run(argv)
-    except DecideError as e:
+    except SweepStopped as e:  # a stop in one of its sweeps: the runs resumable, the hint names this command
+        print(f"caher-sweep decide: {e}", file=sys.stderr)
+        raise SystemExit(128 + e.signum) from None
+    except (DecideError, SweepError) as e:
         print(f"caher-sweep decide: {e}", file=sys.stderr)
         raise SystemExit(2) from None

@@ -1,9 +1,18 @@
-"""The plan as printed before a sweep starts: what it runs, in how many processes, and about how long that
-takes (the profile's epoch times, scaled to this machine by its probe, experiments/probe.py)."""
+"""The plan as printed before a sweep starts: what it runs, in how many processes, about how long that takes
+(the profile's epoch times, scaled to this machine by its probe, experiments/probe.py), and where the demo sets,
+the runs, their MLflow records and the report go."""
 
 from __future__ import annotations
 
-from experiments.plan import Job, Run, group_jobs
+import os
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from caher.identity import DEFAULT_TRACKING_URI
+from experiments.plan import ROOT, Job, Run, group_jobs
+
+if TYPE_CHECKING:
+    from experiments.launch import DemoSet
 
 
 def plural(n: int, word: str) -> str:
@@ -96,3 +105,38 @@ def print_plan(runs: list[Run], experiments: list[str], profile_name: str, profi
     return procs
 
 
+def print_where(sets: list[DemoSet], o: dict[str, str | None]) -> None:
+    """The plan's last lines: the demo sets built before any run starts, and where the runs, their MLflow
+    records and the report go. With ``committed=`` CSVs the report is theirs and this store's together: its
+    hint exports this store's runs, then builds from both (``make report`` reads the store alone)."""
+    import shlex
+
+    from caher.tracking import absolute_uri, redact
+
+    data, profile, uri = Path(o["data_dir"]), o["profile"], o["tracking_uri"]
+    build = [f for ds in sets for f in ds.files_to_build()]
+    rel = [str(f.relative_to(data)) if f.is_relative_to(data) else str(f) for f in dict.fromkeys(build)]
+    if rel:
+        import textwrap
+
+        print(textwrap.fill(f"first builds {plural(len(rel), 'demo set')} in {data}: {', '.join(rel)}", 110,
+                            initial_indent="  ", subsequent_indent="    ", break_on_hyphens=False))
+    elif sets:
+        print(f"  demo sets: the {len(sets)} it needs are in {data}")
+    print(f"  run dirs: {Path(o['runs_dir']) / profile}/<cell>/s<seed>")
+    at_home = Path.cwd().resolve() == ROOT and uri == absolute_uri(DEFAULT_TRACKING_URI, ROOT)
+    ui = ("make mlflow-ui shows it" if at_home else f"mlflow ui --backend-store-uri {uri} shows it"
+          if uri.startswith(("sqlite:", "file:", "/")) else "")
+    print(f"  MLflow: experiment caher-{profile} in {redact(uri)}" + (f" ({ui})" if ui else ""))
+    committed = [os.path.abspath(Path(p.strip()).expanduser()) for p in (o.get("committed") or "").split(",") if p.strip()]
+    out = Path("reports/out") / profile if at_home and not committed else Path.cwd() / "reports" / "out" / profile
+    if committed:  # this store's runs exported beside the sweep's logs, then one report of them and the CSVs
+        mine = str(Path(o["runs_dir"]) / profile / "runs.csv")
+        report = (shlex.join(["caher-report", "export", "--profile", profile, "--tracking-uri", redact(uri), "-o", mine])
+                  + " && " + shlex.join(["caher-report", "build", "--profile", profile, "--from", *committed, mine,
+                                         "--out", str(out)]))
+    elif at_home:
+        report = f"make report PROFILE={profile}"
+    else:
+        report = f"caher-report build --profile {profile} --tracking-uri {redact(uri)} --out {out}"
+    print(f"  report: {report} writes {out / 'index.html'}")

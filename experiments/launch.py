@@ -17,9 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from caher.identity import RUN_FILES, resumable
-from experiments.plan import Job, Run, SweepError, override_value
-
-ROOT = Path(__file__).resolve().parents[1]
+from experiments.plan import ROOT, Job, Run, SweepError, override_value
 
 
 class SweepStopped(Exception):
@@ -31,16 +29,18 @@ class SweepStopped(Exception):
         self.signum = signum
 
 
-def stop_summary(results: list[dict], signum: int, not_started: int = 0) -> str:
+def stop_summary(results: list[dict], signum: int, not_started: int = 0, rerun: str = "") -> str:
     """What a stop left, in one line: the runs that finished, those cut off (resumed, or started again where
-    they had no checkpoint yet, by the same command) and those not started; real failures before the stop too."""
+    they had no checkpoint yet, by the same command: ``rerun``, as the hint prints it) and those not started;
+    real failures before the stop too."""
     done = sum(r["rc"] == 0 for r in results)
     waiting = not_started + sum(r.get("start") is None for r in results)
     failed = sum(bool(r.get("failed")) for r in results)
     cut = len(results) + not_started - done - waiting - failed
     name = signal.Signals(signum).name if signum in signal.Signals._value2member_map_ else f"signal {signum}"
     return (f"stopped by {name}: {done} finished, {cut} cut off (resume on rerun), {waiting} not started"
-            + (f", {failed} failed before the stop" if failed else "") + "; rerun the same command to resume them")
+            + (f", {failed} failed before the stop" if failed else "") + "; rerun the same command to resume them"
+            + (f": {rerun}" if rerun else ""))
 
 
 # -- running -----------------------------------------------------------------------------------
@@ -273,7 +273,9 @@ def init_store(tracking_uri: str, experiment: str) -> None:
 
 
 def launch(todo: list[Job], profile_name: str, jobs: int, launcher: str, tracking_uri: str, data_dir: str | None,
-           demo_paths: dict[str, str], runs_dir: str, slurm: dict | None = None) -> list[dict]:
+           demo_paths: dict[str, str], runs_dir: str, slurm: dict | None = None, rerun: str = "") -> list[dict]:
+    """Run the jobs, ``jobs`` at a time, through ``launcher``; a result row per run. ``rerun``: the command that
+    resumes them, for the hint a stop prints (caher-sweep's :func:`experiments.sweep.rerun_command`)."""
     from tqdm import tqdm
 
     threads = torch_threads(jobs) if launcher == "local" else max(1, int((slurm or {}).get("cpus", 1)))
@@ -321,7 +323,7 @@ def launch(todo: list[Job], profile_name: str, jobs: int, launcher: str, trackin
                 signal.signal(sig, handler)
         if local.stopped.is_set():
             bar.close()
-            raise SweepStopped(stop_summary(results, local.signum), signum=local.signum)
+            raise SweepStopped(stop_summary(results, local.signum, rerun=rerun), signum=local.signum)
     else:
         import submitit
 

@@ -21,6 +21,7 @@ from omegaconf import OmegaConf
 # What makes two configs the same run (comparable: all keys but caher.identity.VOLATILE) and a run dir's files
 from caher.identity import CONFIG_FILE, JOB_FILE, SPOOL_DIR, STATUS_FILE, comparable, resumable
 
+ROOT = Path(__file__).resolve().parents[1]  # the checkout: the runs train with it as their working directory
 BUILTIN = Path(__file__).parent / "sweeps"
 HERE = BUILTIN  # option defs_dir: read before the built-in experiments and profiles/ (see _folders)
 

@@ -31,7 +31,7 @@ from pathlib import Path
 
 from caher.identity import DEFAULT_TRACKING_URI
 from experiments import estimate, launch, plan
-from experiments.launch import ROOT, DemoSet, SweepStopped
+from experiments.launch import SweepStopped
 from experiments.plan import BUILTIN, Run, SweepError
 
 LAUNCHERS = ("local", "slurm", "submitit_local")
@@ -219,30 +219,29 @@ def absolute_paths(o: dict[str, str | None], cwd: Path | None = None) -> None:
     o["tracking_uri"] = absolute_uri(o["tracking_uri"], base)
 
 
-def print_where(sets: list[DemoSet], o: dict[str, str | None]) -> None:
-    """The plan's last lines: the demo sets built before any run starts, and where the runs, their MLflow
-    records and the report go."""
-    from caher.tracking import absolute_uri, redact
+def rerun_command(argv: list[str], o: dict[str, str | None]) -> str:
+    """The user's own command as the hints print it (a stop's, a failure's), to copy into a shell in any folder:
+    the experiment and every option given (``dry_run=`` left out), each path as the sweep read it, absolute
+    (``defs_dir``, ``data_dir``, ``runs_dir``, a file store in ``tracking_uri``, ``committed``), and the
+    ``data_dir`` that ``$CAHER_DATA`` chose. Call it after :func:`absolute_paths`."""
+    import shlex
 
-    data, profile, uri = Path(o["data_dir"]), o["profile"], o["tracking_uri"]
-    build = [f for ds in sets for f in ds.files_to_build()]
-    rel = [str(f.relative_to(data)) if f.is_relative_to(data) else str(f) for f in dict.fromkeys(build)]
-    if rel:
-        import textwrap
+    from caher.tracking import redact
 
-        print(textwrap.fill(f"first builds {estimate.plural(len(rel), 'demo set')} in {data}: {', '.join(rel)}", 110,
-                            initial_indent="  ", subsequent_indent="    ", break_on_hyphens=False))
-    elif sets:
-        print(f"  demo sets: the {len(sets)} it needs are in {data}")
-    print(f"  run dirs: {Path(o['runs_dir']) / profile}/<cell>/s<seed>")
-    at_home = Path.cwd().resolve() == ROOT and uri == absolute_uri(DEFAULT_TRACKING_URI, ROOT)
-    ui = ("make mlflow-ui shows it" if at_home else f"mlflow ui --backend-store-uri {uri} shows it"
-          if uri.startswith(("sqlite:", "file:", "/")) else "")
-    print(f"  MLflow: experiment caher-{profile} in {redact(uri)}" + (f" ({ui})" if ui else ""))
-    out = Path("reports/out") / profile if at_home else Path.cwd() / "reports" / "out" / profile
-    report = (f"make report PROFILE={profile}" if at_home
-              else f"caher-report build --profile {profile} --tracking-uri {redact(uri)} --out {out}")
-    print(f"  report: {report} writes {out / 'index.html'}")
+    given = [a.partition("=")[0] for a in argv[1:]] + (["data_dir"] if os.environ.get("CAHER_DATA") else [])
+    words = ["caher-sweep", argv[0]]
+    for k in dict.fromkeys(given):
+        v = o[k]
+        if k == "dry_run":
+            continue
+        if k == "defs_dir":
+            v = str(plan.HERE)
+        elif k == "committed":
+            v = ",".join(os.path.abspath(Path(p.strip()).expanduser()) for p in v.split(",") if p.strip())
+        elif k == "tracking_uri":
+            v = redact(v)
+        words.append(f"{k}={v}")
+    return shlex.join(words)
 
 
 def check_choice(key: str, value: str, valid, what: str | None = None) -> None:
@@ -253,7 +252,9 @@ def check_choice(key: str, value: str, valid, what: str | None = None) -> None:
         raise SweepError(f"{what or f'{key}={value}'}: use one of {', '.join(valid)}{did_you_mean(value, valid)}")
 
 
-def run_sweep(argv: list[str]) -> list[dict]:
+def run_sweep(argv: list[str], rerun: str | None = None) -> list[dict]:
+    """The sweep of ``argv``: plan, demo sets, runs; a result row per run. ``rerun``: the command its hints name
+    to resume or restart them (default: this one, :func:`rerun_command`; caher-sweep decide names its own)."""
     experiments, o = parse(argv)
     profile = plan.load_yaml("profile", o["profile"])
     check_choice("launcher", o["launcher"], LAUNCHERS, f"unknown launcher {o['launcher']!r}")
@@ -264,6 +265,7 @@ def run_sweep(argv: list[str]) -> list[dict]:
     if jobs < 1:
         raise SweepError(f"jobs={jobs}: use jobs=N with N >= 1 (0 = one per core)")
     absolute_paths(o)
+    rerun = rerun or rerun_command(argv, o)
     slurm = launch.slurm_settings(o)
     data_dir = o["data_dir"]
     rerun_changed, dry_run = flag(o["rerun_changed"], "rerun_changed"), flag(o["dry_run"], "dry_run")
@@ -329,21 +331,22 @@ def run_sweep(argv: list[str]) -> list[dict]:
     todo = estimate.print_plan(runs, experiments, o["profile"], profile, jobs, o["launcher"], rerun_changed, seeds_per_job,
                                here)
     sets, demo_paths = launch.demo_sets([r for job in todo for r in job.runs], profile, data_dir)
-    print_where(sets, o)
+    estimate.print_where(sets, o)
     if dry_run or not todo:
         return []
     try:
         launch.init_store(o["tracking_uri"], f"caher-{o['profile']}")
         launch.build_demo_sets(sets, workers=os.cpu_count() or 1)  # each set written whole or not at all
     except KeyboardInterrupt:
-        raise SweepStopped(launch.stop_summary([], signal.SIGINT, sum(len(j.runs) for j in todo)), signal.SIGINT) from None
+        raise SweepStopped(launch.stop_summary([], signal.SIGINT, sum(len(j.runs) for j in todo), rerun),
+                           signal.SIGINT) from None
     t0 = time.time()
     results = launch.launch(todo, o["profile"], jobs, o["launcher"], o["tracking_uri"], o["data_dir"], demo_paths,
-                            o["runs_dir"], slurm)
+                            o["runs_dir"], slurm, rerun)
     failed = [r for r in results if r["rc"] != 0]
     took = estimate.duration(time.time() - t0, about=False)
     print(f"caher-sweep: {len(results) - len(failed)} of {len(results)} runs ended well in {took}"
-          + (f"; {len(failed)} failed (rerun the same command to restart them)" if failed else ""))
+          + (f"; {len(failed)} failed (rerun the same command to restart them: {rerun})" if failed else ""))
     return results
 
 

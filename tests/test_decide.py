@@ -70,3 +70,22 @@ def test_a_dry_run_writes_no_state_and_bad_input_is_one_line(committed, capsys):
     state.write_text(json.dumps({"claims": {"x": {"claim": "x", "max_n": 10, "looks": [5], "spent": 0.001}}}))
     with pytest.raises(decide.DecideError, match="max_seeds=10"):
         decide.run([f"committed={committed}", f"state={state}", "max_seeds=20", "dry_run=true"])
+
+
+def test_its_sweeps_hints_name_this_command_with_its_folders_absolute(committed, tmp_path, monkeypatch):
+    """A stop or a failure in one of decide's sweeps names the decide command to rerun (its sweeps' own defs_dir is
+    a folder that is gone by then), with committed=, runs_dir= and data_dir= absolute and the defaults left out."""
+    from experiments import sweep
+
+    monkeypatch.chdir(tmp_path)
+    o = decide.parse([f"committed={committed}", "runs_dir=myruns", "data_dir=mydata", "max_seeds=20", "budget_h=2",
+                      "dry_run=true"])
+    hint = decide.rerun_command(o, committed)
+    assert hint == (f"caher-sweep decide committed={committed} budget_h=2 runs_dir={tmp_path / 'myruns'} "
+                    f"data_dir={tmp_path / 'mydata'}")
+    seen = {}
+    monkeypatch.setattr(sweep, "run_sweep", lambda args, rerun=None: seen.update(args=args, rerun=rerun) or [])
+    monkeypatch.setattr(decide, "export", lambda *a: None)
+    cell = Cell.parse("td3_caher/push/high/n2000/r1:1/l1")
+    decide.train({cell: decide.Growth(cell, 5, 6)}, o, tmp_path / "results")
+    assert seen["rerun"] == decide.rerun_command(o, tmp_path / "results") and seen["args"][0] == "decide_cell"

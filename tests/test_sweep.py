@@ -167,7 +167,9 @@ def test_sigterm_to_the_sweep_alone_stops_its_runs_resumable_and_starts_no_more(
     proc.send_signal(signal.SIGTERM)  # the sweep's pid only
     out, _ = proc.communicate(timeout=300)
     assert proc.returncode == 128 + signal.SIGTERM, out[-2000:]
-    assert "rerun the same command to resume them" in out.splitlines()[-1]
+    last = out.splitlines()[-1]
+    assert "rerun the same command to resume them: caher-sweep tiny " in last and f" defs_dir={d} " in last, last
+    assert f" runs_dir={tmp_path}/runs " in last, last
     deadline = time.time() + 30
     while trainers() and time.time() < deadline:
         time.sleep(0.5)

@@ -3,6 +3,7 @@ value and the fix, with "did you mean"), and a stop (Ctrl-C) that says what it l
 
 import json
 import os
+import shlex
 import signal
 import subprocess
 import sys
@@ -11,7 +12,7 @@ import time
 import pytest
 import yaml
 
-from experiments import launch, sweep
+from experiments import launch, plan, sweep
 
 
 def _tiny_defs(tmp_path, epochs=1, seeds=(0,)):
@@ -69,6 +70,56 @@ def test_ctrl_c_while_the_demo_sets_are_built_says_nothing_started(tmp_path, mon
     assert e.value.code == 128 + signal.SIGINT, err
     assert "stopped by SIGINT: 0 finished, 0 cut off (resume on rerun), 2 not started" in err
     assert "Traceback" not in err
+
+
+@pytest.mark.fast
+def test_the_hints_carry_the_users_own_folders_and_work_from_another_folder(tmp_path, monkeypatch, capsys):
+    """The resume and restart hints name the user's command with its own defs_dir=, data_dir=, runs_dir= and
+    committed=, made absolute (relative paths are the folder caher-sweep ran in): copied into a shell in another
+    folder, it plans the same runs in the same places. With committed= CSVs the report hint builds from them and
+    an export of this store (make report would read the store alone)."""
+    work, elsewhere = tmp_path / "work", tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    d = _tiny_defs(work)
+    (d / "tiny.yaml").write_text(yaml.safe_dump({"methods": ["td3_caher"], "tasks": ["push"], "axes": {}}))  # demos
+    prof = yaml.safe_load((d / "profiles" / "tiny.yaml").read_text())
+    (d / "profiles" / "tiny.yaml").write_text(yaml.safe_dump({**prof, "epochs": {"push": 1}}))
+    (work / "done.csv").write_text("run_name,profile,status,epoch,config_digest\n")
+    monkeypatch.chdir(work)
+    monkeypatch.delenv("CAHER_DATA", raising=False)
+    monkeypatch.setattr(plan, "HERE", plan.HERE)  # parse sets these for the defs_dir: put back after the test
+    monkeypatch.setattr(sys, "path", list(sys.path))
+    monkeypatch.setenv("PYTHONPATH", os.environ.get("PYTHONPATH", ""))
+    monkeypatch.setattr(launch, "init_store", lambda *a: None)
+
+    def interrupted(*a, **k):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(launch, "build_demo_sets", interrupted)
+    given = ["tiny", "profile=tiny", "jobs=1", "probe=false", "defs_dir=defs", "data_dir=mydata", "runs_dir=myruns",
+             "tracking_uri=sqlite:///my.db", "committed=done.csv"]
+    monkeypatch.setattr(sys, "argv", ["caher-sweep", *given])
+    with pytest.raises(SystemExit):
+        sweep.main()
+    err = capsys.readouterr().err
+    assert "rerun the same command to resume them: caher-sweep tiny " in err, err
+    words = shlex.split(err.split("to resume them: ", 1)[1])
+    opts = dict(w.split("=", 1) for w in words[2:])
+    assert words[:2] == ["caher-sweep", "tiny"] and opts == {
+        "profile": "tiny", "jobs": "1", "probe": "false", "defs_dir": str(work / "defs"), "data_dir": str(work / "mydata"),
+        "runs_dir": str(work / "myruns"), "tracking_uri": f"sqlite:///{work}/my.db", "committed": str(work / "done.csv")}
+
+    monkeypatch.setattr(launch, "build_demo_sets", lambda *a, **k: None)
+    monkeypatch.setattr(launch, "launch", lambda todo, *a, **k: [{"rc": 1, "key": r.key} for j in todo for r in j.runs])
+    monkeypatch.chdir(elsewhere)
+    sweep.run_sweep([*words[1:]])  # the hint, copied into another folder
+    out = capsys.readouterr().out
+    assert f"run dirs: {work / 'myruns'}/tiny/<cell>/s<seed>" in out and f"demo set in {work / 'mydata'}" in out, out
+    report = next(line for line in out.splitlines() if line.startswith("  report: "))
+    mine = work / "myruns" / "tiny" / "runs.csv"
+    assert report.startswith(f"  report: caher-report export --profile tiny --tracking-uri sqlite:///{work}/my.db -o {mine} "
+                             f"&& caher-report build --profile tiny --from {work / 'done.csv'} {mine} --out "), report
+    assert out.rstrip().endswith(f"1 failed (rerun the same command to restart them: {shlex.join(words)})"), out[-500:]
 
 
 def test_ctrl_c_during_a_sweep_says_what_finished_was_cut_off_and_did_not_start(tmp_path, run_python):
