@@ -1,10 +1,11 @@
 """How fast this machine is, measured in a few seconds, so that a sweep's plan is not another CPU's.
 
 A profile's ``epoch_s`` (seconds per epoch of one run) was measured on the CPU that its ``probe_ref`` names, beside
-that machine's :func:`probe`: milliseconds per TD3 update (3x256 actor and twin critics, batch 256, Adam, at the
-profile's precision, one torch thread) and per FetchPush-v4 env step. :func:`scale` turns the reference epoch time
-into this machine's, weighting the update and env-step ratios by the share of an epoch each method spends in
-updates (``update_share``, from the runs' ``time/update_s`` over ``wall_time_s``).
+that machine's :func:`probe`: milliseconds per update of caher's own TD3 step (caher.agent.Agent.update of td3_caher:
+3x256 actor and twin critics, batch 256, Adam, at the profile's precision, one torch thread) and per FetchPush-v4
+env step. :func:`scale` turns the reference epoch time into this machine's, weighting the update and env-step ratios
+by the share of an epoch each method spends in updates (``update_share``, from the runs' ``time/update_s`` over
+``wall_time_s``).
 """
 
 from __future__ import annotations
@@ -12,37 +13,38 @@ from __future__ import annotations
 import time
 
 
-def _update_ms(n: int, bf16: bool) -> float:
-    """Median ms of a bare TD3 step (critic and actor losses, Adam on both) at the paper's sizes."""
+def _update_ms(n: int, precision: str) -> float:
+    """Median ms of one of caher's own TD3 updates (caher.agent.Agent.update) of the paper's method, td3_caher on
+    FetchPush-v4 (3x256 actor and twin critics, batch 256, Adam): the agent built from its Config as
+    caher.algos.OffPolicy builds it, fed a batch prepared once as OffPolicy.batches feeds it. Timed a
+    ``policy_delay`` of updates at a time (the actor and targets step once among them): each time is the mean
+    update of an epoch's cycles."""
     import torch
-    from torch import nn
 
-    def net(i, o):
-        return nn.Sequential(nn.Linear(i, 256), nn.ReLU(), nn.Linear(256, 256), nn.ReLU(), nn.Linear(256, 256), nn.ReLU(),
-                             nn.Linear(256, o))
+    from caher.agent import Agent
+    from caher.envs import EnvSpec, make_env
+    from experiments.train import compose
 
-    g = torch.Generator().manual_seed(0)
-    obs, act = 28, 4  # FetchPush-v4: 25 observation + 3 goal dims, 4 action dims
-    actor, q1, q2 = net(obs, act), net(obs + act, 1), net(obs + act, 1)
-    opt_a, opt_c = torch.optim.Adam(actor.parameters(), 1e-3), torch.optim.Adam([*q1.parameters(), *q2.parameters()], 1e-3)
-    s, a, y = torch.randn(256, obs, generator=g), torch.rand(256, act, generator=g) * 2 - 1, -torch.rand(256, 1, generator=g)
-    cast = torch.autocast("cpu", dtype=torch.bfloat16) if bf16 else torch.autocast("cpu", enabled=False)
+    cfg = compose(["algo=td3_caher", "task=push", f"agent.precision={precision}"])
+    env = make_env(cfg.task.env_id)
+    spec = EnvSpec.of(env)
+    env.close()
+    agent = Agent(cfg.agent, spec, torch.device("cpu"), action_l2=cfg.actor.action_l2, seed=0,
+                  bc_weight=cfg.actor.bc_weight, bc_qfilter=cfg.actor.bc_qfilter)
+    g, bs = torch.Generator().manual_seed(0), cfg.agent.batch_size
+    batch = agent.prepare({"obs": torch.randn(bs, spec.obs_dim, generator=g),
+                           "goal": torch.randn(bs, spec.goal_dim, generator=g),
+                           "next_obs": torch.randn(bs, spec.obs_dim, generator=g),
+                           "action": torch.rand(bs, spec.act_dim, generator=g) * 2 - 1,
+                           "reward": -torch.randint(0, 2, (bs,), generator=g).float()})
+    k = cfg.agent.policy_delay if agent.td3 else 1
     times = []
-    for i in range(n + 3):  # 3 warm-up steps
+    for i in range(max(1, n // k) + 2):  # 2 warm-up rounds
         t = time.perf_counter()
-        with cast:
-            sa = torch.cat([s, a], 1)
-            lc = ((q1(sa).float() - y) ** 2).mean() + ((q2(sa).float() - y) ** 2).mean()
-        opt_c.zero_grad()
-        lc.backward()
-        opt_c.step()
-        with cast:
-            la = -q1(torch.cat([s, torch.tanh(actor(s))], 1)).float().mean()
-        opt_a.zero_grad()
-        la.backward()
-        opt_a.step()
-        if i >= 3:
-            times.append(time.perf_counter() - t)
+        for _ in range(k):
+            agent.update(batch)
+        if i >= 2:
+            times.append((time.perf_counter() - t) / k)
     times.sort()
     return 1e3 * times[len(times) // 2]
 
@@ -75,7 +77,7 @@ def probe(precision: str = "fp32", updates: int = 30, steps: int = 300) -> dict:
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
-        return {"update_ms": round(_update_ms(updates, precision == "bf16"), 3), "step_ms": round(step_ms(steps), 4),
+        return {"update_ms": round(_update_ms(updates, precision), 3), "step_ms": round(step_ms(steps), 4),
                 "cpu": describe()}
     finally:
         torch.set_num_threads(threads)

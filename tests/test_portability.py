@@ -141,3 +141,16 @@ def test_the_probe_measures_updates_and_env_steps_here():
 
     p = probe(updates=3, steps=20)
     assert p["update_ms"] > 0 and p["step_ms"] > 0 and p["cpu"] == hardware.describe()
+
+
+@pytest.mark.fast
+def test_the_probe_times_caher_s_own_update_at_the_precision_asked(monkeypatch):
+    """The update it times is caher.agent.Agent.update itself (built as caher.algos.OffPolicy builds it), not a copy."""
+    from caher.agent import Agent
+    from experiments.probe import probe
+
+    seen, real = [], Agent.update
+    monkeypatch.setattr(Agent, "update", lambda self, b: seen.append((self.cfg.precision.value, tuple(b["x"].shape)))
+                        or real(self, b))
+    probe("fp32", updates=4, steps=5)
+    assert len(seen) == (4 // 2 + 2) * 2 and {s for s in seen} == {("fp32", (256, 28))}  # policy_delay 2, 2 warm-up rounds
