@@ -12,6 +12,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from caher.identity import Cell
+
 from . import paper
 from .gather import normalize
 
@@ -28,7 +30,7 @@ def cells() -> list[dict]:
     def add(exp, algo, task, quality, count=2000, ratio="1:1", l2="1"):
         if algo in paper.NO_DEMO:
             quality, count, ratio = "none", 0, "-"
-        key = f"{algo}/{task}/{quality}/n{count}/r{ratio}/l{l2}"
+        key = str(Cell(algo, task, quality, count, ratio, l2))
         c = out.setdefault(key, {"cell": key, "algo": algo, "task": task, "quality": quality, "count": count,
                                  "ratio": ratio, "l2": l2, "experiments": []})
         if exp not in c["experiments"]:
