@@ -2,7 +2,7 @@
 
 * :class:`Cell` — a run's grid cell as a record, which with the seed names the run: its MLflow run name and tags
   (:mod:`caher.tracking`), the tidy table's cell columns (reports.gather) and its run dir under a sweep
-  (``<runs_dir>/<profile>/<cell>/s<seed>``, experiments/sweep.py). ``str(cell)`` is its key and
+  (``<runs_dir>/<profile>/<cell>/s<seed>``, experiments/plan.py). ``str(cell)`` is its key and
   :meth:`Cell.parse` reads one back; :func:`check_axes` refuses a grid axis that the record does not hold;
 * :data:`VOLATILE` — keys that do not identify a run: a sweep compares a run's saved config with the one its
   grid asks for without them (:func:`comparable`), and :func:`config_digest` fingerprints what is left, so that

@@ -209,14 +209,19 @@ def group_jobs(todo: list[Run], seeds_per_job: int) -> list[Job]:
 
 def plan_runs(experiments: list[str], profile_name: str, runs_dir: str | Path, data_dir: str | None = None) -> list[Run]:
     """The runs of these experiments under a profile, shared cells once, each with its state."""
-    from caher.identity import cell_key
+    from caher.identity import Cell, CellError, check_axes
 
     composed.cache_clear()  # presets and profiles are read anew by each plan
     profile = load_yaml("profile", profile_name)
     exps = {name: load_yaml("experiment", name) for name in experiments}
+    for name, exp in exps.items():  # an axis the cell record lacks would merge two settings into one cell
+        try:
+            check_axes(["algo", "task", *(exp.get("axes") or {})], grid=name)
+        except CellError as e:
+            raise SweepError(str(e)) from None
     every = {name: load_yaml("experiment", name) for name in names("experiment")}
     member: dict[str, set[str]] = {}  # cell -> every experiment (of all, not just these) holding it
-    cells: dict[str, tuple[list[str], str]] = {}
+    cells: dict[str, tuple[list[str], str, str, str]] = {}
     # Another grid's cell can be one of these only with the same algo and task (the key's first two parts):
     # the others are not composed, which is most of a plan's time for a grid of its own.
     wanted = {algo_task(ov) for name in exps for ov in cell_overrides(exps[name])}
@@ -225,17 +230,18 @@ def plan_runs(experiments: list[str], profile_name: str, runs_dir: str | Path, d
             if name not in exps and algo_task(ov) not in wanted:
                 continue
             cfg = composed(tuple(ov))  # the same overrides in two grids (their shared cells): once
-            key = cell_key(cfg)
+            cell = Cell.of(cfg)
+            key = str(cell)
             member.setdefault(key, set()).add(name)
             if name in exps and key not in cells:
-                cells[key] = (ov, cfg.algo, cfg.impl)
+                cells[key] = (ov, cfg.algo, cfg.impl, cell.task)
     runs = []
     # Seed-major, so that every cell has a run early in a sweep that is cut off.
     tasks = profile.get("tasks")  # a profile may train some tasks only (e.g. long: Push)
-    for seed, (key, (ov, algo, impl)) in itertools.product(profile["seeds"], cells.items()):
-        if tasks is not None and key.split("/")[1] not in tasks:
+    for seed, (key, (ov, algo, impl, task)) in itertools.product(profile["seeds"], cells.items()):
+        if tasks is not None and task not in tasks:
             continue
-        epochs = int(profile["epochs"][key.split("/")[1]])
+        epochs = int(profile["epochs"][task])
         prof = [f"train.epochs={epochs}", f"train.eval_episodes={profile['eval_episodes']}", *profile.get("overrides", [])]
         r = Run(cell=key, seed=int(seed), overrides=[*ov, *prof], epochs=epochs, algo=algo, impl=str(impl),
                 experiments=sorted(member[key]))

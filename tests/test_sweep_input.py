@@ -53,6 +53,27 @@ def test_bad_input_is_refused_in_one_line_before_anything_is_written(tmp_path, r
 
 
 @pytest.mark.fast
+def test_a_grid_axis_the_cell_record_lacks_is_refused_at_plan_time_in_one_line(tmp_path, monkeypatch, capsys):
+    """Two settings of an axis outside caher.identity.Cell would share one cell name and run dir: the plan refuses
+    the grid, naming the axis, before anything is written."""
+    monkeypatch.setattr(plan, "HERE", plan.HERE)  # caher-sweep sets it from defs_dir: put back afterwards
+    d = _tiny_defs(tmp_path)
+    grid = yaml.safe_load((d / "tiny.yaml").read_text())
+    (d / "tiny.yaml").write_text(yaml.safe_dump({**grid, "axes": {"train.updates_per_cycle": [20, 40]}}))
+    monkeypatch.setattr(sys, "argv", ["caher-sweep", "tiny", "profile=tiny", f"defs_dir={d}", "dry_run=true",
+                                      f"runs_dir={tmp_path}/runs", f"data_dir={tmp_path}/data"])
+    with pytest.raises(SystemExit) as e:
+        sweep.main()
+    lines = [x for x in capsys.readouterr().err.splitlines() if x.strip()]
+    assert e.value.code == 2 and len(lines) == 1, lines
+    assert lines[0].startswith("caher-sweep: error: tiny: grid axis 'train.updates_per_cycle' is not part of a run's cell")
+    assert not (tmp_path / "runs").exists() and not (tmp_path / "data").exists()
+    (d / "tiny.yaml").write_text(yaml.safe_dump({**grid, "axes": {"actor.action_l2": [0, 1]}}))  # a cell axis
+    keys = {r.cell for r in plan.plan_runs(["tiny"], "tiny", tmp_path / "runs")}
+    assert keys == {"td3_her/reach/none/n0/r-/l0", "td3_her/reach/none/n0/r-/l1"}
+
+
+@pytest.mark.fast
 def test_ctrl_c_while_the_demo_sets_are_built_says_nothing_started(tmp_path, monkeypatch, capsys):
     def interrupted(*a, **k):
         raise KeyboardInterrupt
