@@ -502,7 +502,7 @@ def grid_table(df: pd.DataFrame, experiment: str, ctx: Context, traj: pd.DataFra
         t.notes.insert(0, ema_note(cfg))
     else:
         t.notes.append(f"action jitter = mean squared difference of consecutive actions in the evaluation episodes "
-                       f"(caher.trainer.action_jitter), per seed its mean over the last {cfg.final_window} epochs. "
+                       f"(caher.schedule.action_jitter), per seed its mean over the last {cfg.final_window} epochs. "
                        f"Object |jerk|, path / straight line and speed while moving (> 0.01 m/s): per seed, the mean over "
                        f"its last epoch's evaluation episodes with the goal in the air (all where none is), from the "
                        f"trajectory table ({'–' if traj is None else 'present'}; `caher-report trajectories`). "
