@@ -1,4 +1,4 @@
-"""The fair-baseline presets of experiments/presets_screen (DDPGfD's screen, gail_fair, ddpg_her_workers19): each
+"""The screen presets of experiments/presets_screen (td3_caher's follow-ups, DDPGfD's screen, gail_fair, ddpg_her_workers19): each
 differs from its base preset in the keys it names and nothing else, each screen plans under its profile, and the
 committed verdicts runs of every baseline keep their config digests (the new GAIL settings live in ``extra`` at
 defaults that leave a run's config as it was)."""
@@ -41,6 +41,16 @@ def changed(algo: str, base: str) -> dict[str, object]:
 ])
 def test_each_ddpgfd_screen_preset_changes_its_one_setting(algo, want):
     assert changed(algo, "ddpgfd") == want
+
+
+@pytest.mark.parametrize("algo, want", [
+    ("td3_caher_u40", {"train.updates_per_cycle": 40}),
+    ("td3_caher_u40_per_part", {"train.updates_per_cycle": 40, "caher.ranking": "per_part"}),
+    ("td3_caher_u40_eps03", {"train.updates_per_cycle": 40, "agent.random_eps": 0.3}),
+])
+def test_each_td3_caher_screen_preset_on_the_kept_base_changes_its_one_setting(algo, want):
+    """The 5-seed screen's follow-ups change one setting of the preset it kept (td3_caher at 40 updates a cycle)."""
+    assert changed(algo, "td3_caher") == want
 
 
 def test_ddpg_her_workers19_is_ddpg_her_with_19_workers_episodes_batch_and_buffer():
