@@ -1,7 +1,7 @@
-"""The screen presets of experiments/presets_screen (td3_caher's follow-ups, DDPGfD's screen, gail_fair, ddpg_her_workers19): each
-differs from its base preset in the keys it names and nothing else, each screen plans under its profile, and the
-committed verdicts runs of every baseline keep their config digests (the new GAIL settings live in ``extra`` at
-defaults that leave a run's config as it was)."""
+"""The screen presets of experiments/presets_screen (td3_caher's follow-ups, DDPGfD's screen, gail_fair,
+ddpg_her_workers19): each differs from its base preset in the keys it names and nothing else, each screen plans
+under its profile, and the committed verdicts runs of every baseline keep their config digests (the new GAIL
+settings live in ``extra`` at defaults that leave a run's config as it was)."""
 
 from __future__ import annotations
 
