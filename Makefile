@@ -122,8 +122,8 @@ demos: setup
 
 MLFLOW_PORT ?= 5000
 MLFLOW_UI_PID := .mlflow-ui.pid
-# In the background, in a session of its own (setsid), so that the stop target ends exactly the
-# processes it started (the pid file holds the session's process group), never others by name.
+# In the background, started by setsid as the leader of a new process group, so that the stop target ends
+# exactly the processes it started (the pid file holds that group's id), never others by name.
 mlflow-ui: setup
 	@if [ -f $(MLFLOW_UI_PID) ] && kill -0 $$(cat $(MLFLOW_UI_PID)) 2>/dev/null; then \
 	  echo "MLflow UI already running (pid $$(cat $(MLFLOW_UI_PID))); stop it with 'make mlflow-ui-stop'"; exit 0; fi; \
