@@ -104,8 +104,7 @@ class OffPolicy:
             raise ValueError(f"impl=core takes no extra.* settings (got {', '.join(cfg.extra)}): "
                              "use an algo whose impl reads them (ddpgfd, gail) or drop them")
         self.rng = np.random.default_rng(cfg.seed + 12345)
-        self.agent = self.agent_cls(cfg.agent, spec, device, action_l2=cfg.actor.action_l2, seed=cfg.seed,
-                                    bc_weight=cfg.actor.bc_weight, bc_qfilter=cfg.actor.bc_qfilter)
+        self.agent = self.make_agent(cfg, spec, device)
         self.store = EpisodeStore(spec, cfg.replay.capacity)
         self.demo_store = None
         if demos is not None:
@@ -166,6 +165,12 @@ class OffPolicy:
         if self.prioritiser is not None:
             self.prioritiser.insert("agent", slots, self.store)
         self.replay.added(slots)
+
+    @classmethod
+    def make_agent(cls, cfg: Config, spec: EnvSpec, device) -> Agent:
+        """The learner of a run of ``cfg``: its networks, optimisers and the actor's loss terms."""
+        return cls.agent_cls(cfg.agent, spec, device, action_l2=cfg.actor.action_l2, seed=cfg.seed,
+                             bc_weight=cfg.actor.bc_weight, bc_qfilter=cfg.actor.bc_qfilter)
 
     def batches(self, n_updates: int):
         """A cycle's ``n_updates`` batches as (numpy batch, prepared tensors). With ``chunked`` all are drawn in

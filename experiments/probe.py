@@ -21,7 +21,7 @@ def _update_ms(n: int, precision: str) -> float:
     update of an epoch's cycles."""
     import torch
 
-    from caher.agent import Agent
+    from caher.algos import OffPolicy
     from caher.envs import EnvSpec, make_env
     from experiments.train import compose
 
@@ -29,8 +29,7 @@ def _update_ms(n: int, precision: str) -> float:
     env = make_env(cfg.task.env_id)
     spec = EnvSpec.of(env)
     env.close()
-    agent = Agent(cfg.agent, spec, torch.device("cpu"), action_l2=cfg.actor.action_l2, seed=0,
-                  bc_weight=cfg.actor.bc_weight, bc_qfilter=cfg.actor.bc_qfilter)
+    agent = OffPolicy.make_agent(cfg, spec, torch.device("cpu"))
     g, bs = torch.Generator().manual_seed(0), cfg.agent.batch_size
     batch = agent.prepare({"obs": torch.randn(bs, spec.obs_dim, generator=g),
                            "goal": torch.randn(bs, spec.goal_dim, generator=g),
