@@ -24,6 +24,7 @@ from urllib.parse import urlsplit
 from .buffers import parse_ratio
 from .config import Config
 from .identity import RESUMABLE
+from .options import did_you_mean
 from .tracking import redact
 
 
@@ -160,14 +161,6 @@ def check_resume(saved, cfg, overrides: list[str], run_dir: str | Path, resumabl
 
 
 # -- one line for bad command-line input ------------------------------------------------------------------
-def did_you_mean(word: str, choices, n: int = 1) -> str:
-    """`` (did you mean X?)`` for the closest of ``choices`` to a mistyped ``word`` (difflib), else ``""``."""
-    import difflib
-
-    close = difflib.get_close_matches(str(word), [str(c) for c in choices], n=n, cutoff=0.6)
-    return f" (did you mean {' or '.join(close)}?)" if close else ""
-
-
 def schema_keys() -> list[str]:
     """Every dotted key of the config schema (``train.epochs``, ``seed``...), for a mistyped key's suggestion."""
     import dataclasses

@@ -31,17 +31,14 @@ from pathlib import Path
 
 import yaml
 
-from caher import identity
+from caher import identity, options
+from caher.options import OptionError as DecideError  # bad input: one line, exit code 2
 
 OPTIONS = {"profile": "verdicts", "committed": None, "max_seeds": "20", "budget_h": "12", "batch": "5",
            "jobs": "0", "dry_run": "false", "runs_dir": "runs", "data_dir": None, "tracking_uri": None,
            "state": None, "alpha": "0.05"}
 STATE_FILE = "decide.json"
 DECIDED = ("yes", "no")
-
-
-class DecideError(Exception):
-    """Bad input: one line, exit code 2."""
 
 
 @dataclass
@@ -283,32 +280,16 @@ def export(o: dict, cell: identity.Cell, out: Path) -> None:
 # ---- the command --------------------------------------------------------------------------------------------
 
 def parse(argv: list[str]) -> dict:
-    o = dict(OPTIONS)
-    for a in argv:
-        if "=" not in a:
-            raise DecideError(f"{a!r}: options are key=value ({', '.join(OPTIONS)})")
-        k, v = a.split("=", 1)
-        if k not in o:
-            import difflib
-
-            close = difflib.get_close_matches(k, OPTIONS, 1)
-            raise DecideError(f"unknown option {k!r}" + (f": did you mean {close[0]}=?" if close else
-                                                          f": use one of {', '.join(OPTIONS)}"))
-        o[k] = v
+    """The options, every value checked (as given: rerun_command prints them back)."""
+    _, o, _ = options.parse(argv, OPTIONS)
     if not o["committed"]:
         raise DecideError("decide needs committed=FOLDER, the results folder it adds to (e.g. "
                           "committed=reports/results/verdicts)")
-    for k in ("max_seeds", "batch", "jobs"):
-        try:
-            int(o[k])
-        except ValueError:
-            raise DecideError(f"{k}={o[k]!r} is not a whole number: e.g. {k}={OPTIONS[k]}") from None
-    try:
-        float(o["budget_h"])
-    except ValueError:
-        raise DecideError(f"budget_h={o['budget_h']!r} is not a number of hours: e.g. budget_h=12") from None
-    if o["dry_run"] not in ("true", "false"):
-        raise DecideError(f"dry_run={o['dry_run']!r}: true or false")
+    for k, low in (("max_seeds", 1), ("batch", 1), ("jobs", 0)):
+        options.whole(k, o[k], low, f"{k}={OPTIONS[k]}")
+    options.number("budget_h", o["budget_h"], "budget_h=12 (hours)")
+    options.number("alpha", o["alpha"], "alpha=0.05")
+    options.boolean("dry_run", o["dry_run"])
     return o
 
 
@@ -321,6 +302,7 @@ def run(argv: list[str]) -> dict:
     if not committed.is_dir():
         raise DecideError(f"committed={o['committed']}: no such folder")
     max_n, batch, alpha = int(o["max_seeds"]), int(o["batch"]), float(o["alpha"])
+    dry_run = options.boolean("dry_run", o["dry_run"])
     jobs = int(o["jobs"]) or (os.cpu_count() or 1)
     budget = float(o["budget_h"]) * 60 * jobs  # process minutes: budget_h of wall time on `jobs` cores
     state_path = Path(o["state"]) if o["state"] else committed / STATE_FILE
@@ -329,11 +311,11 @@ def run(argv: list[str]) -> dict:
         df, per_run = load(committed)
         read = look(df, per_run, states, max_n, alpha)
         states = {k: s for k, (_, s) in read.items()}
-        if o["dry_run"] == "false":
+        if not dry_run:
             write_state(state_path, states)  # every look taken is committed before anything else runs
         cells, lines = plan(read, max_n, budget, batch)
         print_plan(cells, lines, budget, jobs)
-        if not cells or o["dry_run"] == "true":
+        if not cells or dry_run:
             return states
         train(cells, o, committed)
         budget -= sum(c.minutes for c in cells.values())
@@ -343,13 +325,12 @@ def main(argv: list[str]) -> None:
     import sys
 
     from experiments.launch import SweepStopped
-    from experiments.plan import SweepError
 
     try:
         run(argv)
     except SweepStopped as e:  # a stop in one of its sweeps: the runs resumable, the hint names this command
         print(f"caher-sweep decide: {e}", file=sys.stderr)
         raise SystemExit(128 + e.signum) from None
-    except (DecideError, SweepError) as e:
+    except DecideError as e:  # caher.options.OptionError: its own bad input and its sweeps' (SweepError)
         print(f"caher-sweep decide: {e}", file=sys.stderr)
         raise SystemExit(2) from None

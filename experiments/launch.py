@@ -16,6 +16,7 @@ from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 
+from caher import options
 from caher.identity import RUN_FILES, resumable
 from experiments.plan import ROOT, Job, Run, SweepError, override_value
 
@@ -362,14 +363,11 @@ def launch(todo: list[Job], profile_name: str, jobs: int, launcher: str, trackin
 def slurm_settings(o: dict[str, str | None]) -> dict:
     """The SLURM job settings of the options, checked before anything starts: the partition, the time limit
     in minutes and the seconds before it that SLURM sends the stop-and-requeue signal (sbatch --signal)."""
-    try:
-        time_min, delay = int(o["slurm_time_min"]), int(o["slurm_signal_delay_s"])
-    except ValueError:
-        raise SweepError(f"slurm_time_min={o['slurm_time_min']}, slurm_signal_delay_s={o['slurm_signal_delay_s']}: "
-                         "use whole numbers, e.g. slurm_time_min=720 slurm_signal_delay_s=300") from None
-    if time_min < 1 or not 0 <= delay < time_min * 60:
-        raise SweepError(f"slurm_time_min={time_min}, slurm_signal_delay_s={delay}: the time limit is at least 1 "
-                         "minute and the signal comes before it (0 <= slurm_signal_delay_s < 60 x slurm_time_min)")
+    time_min = options.whole("slurm_time_min", o["slurm_time_min"], 1, "slurm_time_min=720")
+    delay = options.whole("slurm_signal_delay_s", o["slurm_signal_delay_s"], 0, "slurm_signal_delay_s=300")
+    if delay >= time_min * 60:
+        raise SweepError(f"slurm_time_min={time_min}, slurm_signal_delay_s={delay}: the signal comes before the time "
+                         "limit (slurm_signal_delay_s < 60 x slurm_time_min)")
     return {"partition": o["slurm_partition"], "time_min": time_min, "signal_delay_s": delay, "cpus": 1}
 
 

@@ -20,14 +20,11 @@ from omegaconf import OmegaConf
 
 # What makes two configs the same run (comparable: all keys but caher.identity.VOLATILE) and a run dir's files
 from caher.identity import CONFIG_FILE, JOB_FILE, SPOOL_DIR, STATUS_FILE, comparable, resumable
+from caher.options import OptionError as SweepError  # bad input: one line, exit code 2
 
 ROOT = Path(__file__).resolve().parents[1]  # the checkout: the runs train with it as their working directory
 BUILTIN = Path(__file__).parent / "sweeps"
 HERE = BUILTIN  # option defs_dir: read before the built-in experiments and profiles/ (see _folders)
-
-
-class SweepError(Exception):
-    """Bad input: printed as one line, exit code 2."""
 
 
 def _folders(kind: str) -> list[Path]:
@@ -43,7 +40,7 @@ def names(kind: str) -> list[str]:
 def yaml_path(kind: str, name: str) -> Path:
     valid = names(kind)
     if name not in valid:
-        from caher.validate import did_you_mean
+        from caher.options import did_you_mean
 
         extra = ["all"] if kind == "experiment" else []
         raise SweepError(f"unknown {kind} {name!r}: use one of {', '.join(valid + extra)}"

@@ -29,6 +29,7 @@ import sys
 import time
 from pathlib import Path
 
+from caher import options
 from caher.identity import DEFAULT_TRACKING_URI
 from experiments import estimate, launch, plan
 from experiments.launch import SweepStopped
@@ -139,37 +140,11 @@ Then caher-report build --profile PROFILE (make report PROFILE=... in the checko
 figures to reports/out/PROFILE/index.html; the runs are in MLflow (make mlflow-ui)."""
 
 
-def wants_help(argv: list[str]) -> bool:
-    """``-h`` or ``--help`` anywhere, or ``help`` in the experiment's place."""
-    return argv[:1] == ["help"] or any(a in ("-h", "--help") for a in argv)
-
-
-def flag(value: str, key: str = "") -> bool:
-    """A yes/no option's value (rerun_changed=, dry_run=, probe=); anything else is refused (``dry_run=ture``
-    must not start the sweep)."""
-    v = str(value).lower()
-    if v in ("1", "true", "yes", "on"):
-        return True
-    if v in ("0", "false", "no", "off"):
-        return False
-    from caher.validate import did_you_mean
-
-    raise SweepError(f"{key or 'option'}={value}: use true or false{did_you_mean(v, ('true', 'false'))}")
-
-
 def parse(argv: list[str]) -> tuple[list[str], dict[str, str]]:
     if not argv or "=" in argv[0] or argv[0].startswith("-"):
         raise SweepError(f"name an experiment first: caher-sweep <{'|'.join(plan.names('experiment'))}|all> profile=... "
                          "(caher-sweep --help says what each experiment, profile and option is)")
-    opts = dict(OPTIONS)
-    for a in argv[1:]:
-        k, sep, v = a.partition("=")
-        if not sep or k not in OPTIONS:
-            from caher.validate import did_you_mean
-
-            raise SweepError(f"unknown option {a!r}{did_you_mean(k, OPTIONS)}: use key=value with key one of "
-                             f"{', '.join(OPTIONS)} (caher-sweep --help says what each does)")
-        opts[k] = v
+    _, opts, _ = options.parse(argv[1:], OPTIONS, more="caher-sweep --help says what each does")
     here = plan.HERE = Path(os.path.abspath(Path(opts["defs_dir"]).expanduser())) if opts["defs_dir"] else BUILTIN
     if not here.is_dir():
         raise SweepError(f"defs_dir={here} is not a directory: point it to a folder of your experiment, profile "
@@ -244,49 +219,27 @@ def rerun_command(argv: list[str], o: dict[str, str | None]) -> str:
     return shlex.join(words)
 
 
-def check_choice(key: str, value: str, valid, what: str | None = None) -> None:
-    """``SweepError`` naming the valid values, and the closest one, for a value outside them."""
-    if value not in valid:
-        from caher.validate import did_you_mean
-
-        raise SweepError(f"{what or f'{key}={value}'}: use one of {', '.join(valid)}{did_you_mean(value, valid)}")
-
-
 def run_sweep(argv: list[str], rerun: str | None = None) -> list[dict]:
     """The sweep of ``argv``: plan, demo sets, runs; a result row per run. ``rerun``: the command its hints name
     to resume or restart them (default: this one, :func:`rerun_command`; caher-sweep decide names its own)."""
     experiments, o = parse(argv)
     profile = plan.load_yaml("profile", o["profile"])
-    check_choice("launcher", o["launcher"], LAUNCHERS, f"unknown launcher {o['launcher']!r}")
-    try:
-        jobs = int(o["jobs"]) or (os.cpu_count() or 1)
-    except ValueError:
-        raise SweepError(f"jobs={o['jobs']!r} is not a number: use jobs=N with N >= 1 (0 = one per core)") from None
-    if jobs < 1:
-        raise SweepError(f"jobs={jobs}: use jobs=N with N >= 1 (0 = one per core)")
+    options.choice("launcher", o["launcher"], LAUNCHERS)
+    jobs = options.whole("jobs", o["jobs"], 0, "jobs=2 (0 = one per core)") or (os.cpu_count() or 1)
     absolute_paths(o)
     rerun = rerun or rerun_command(argv, o)
     slurm = launch.slurm_settings(o)
     data_dir = o["data_dir"]
-    rerun_changed, dry_run = flag(o["rerun_changed"], "rerun_changed"), flag(o["dry_run"], "dry_run")
-    probe_on = flag(o["probe"], "probe")
+    rerun_changed, dry_run, probe_on = (options.boolean(k, o[k]) for k in ("rerun_changed", "dry_run", "probe"))
     # Every value checked before the plan is composed, and the plan before anything is built or started.
-    device = o["device"]
-    if device is not None:
-        check_choice("device", device, DEVICES)
-    if o["precision"] is not None:
-        check_choice("precision", o["precision"], PRECISIONS)
+    device = options.choice("device", o["device"], DEVICES)
+    options.choice("precision", o["precision"], PRECISIONS)
     # A GPU runs a cell's seeds best stacked (one small network leaves most of it idle, docs/stacked.md):
     # with device=cuda a cell's seeds are one process unless seeds_per_job says otherwise.
     spj = (o["seeds_per_job"] if o["seeds_per_job"] is not None
            else len(profile["seeds"]) if device == "cuda" else profile.get("seeds_per_job", 1))
-    try:
-        seeds_per_job = int(spj)
-    except ValueError:
-        seeds_per_job = 0
-    if seeds_per_job < 1:
-        raise SweepError(f"seeds_per_job={spj}: use a whole number >= 1 (1 = one seed per process; e.g. 3 trains "
-                         "a cell's 3 seeds in one process)")
+    seeds_per_job = options.whole("seeds_per_job", spj, 1, "seeds_per_job=3 trains a cell's 3 seeds in one process "
+                                                           "(1 = one seed per process)")
     try:
         runs = plan.plan_runs(experiments, o["profile"], o["runs_dir"], data_dir)
     except Exception as e:  # a preset (of a defs_dir) or a profile's override that Hydra refuses: one line
@@ -299,14 +252,7 @@ def run_sweep(argv: list[str], rerun: str | None = None) -> list[dict]:
 
         raise SweepError(f"composing the grid's runs: {compose_error(e)}") from None
     if o["only"]:  # a subset of the methods, e.g. only=ddpgfd,gail to rerun two of them
-        from caher.validate import did_you_mean
-
-        keep = set(o["only"].split(","))
-        have = sorted({r.algo for r in runs})
-        unknown = keep - set(have)
-        if unknown:
-            raise SweepError(f"only={o['only']}: {', '.join(sorted(unknown))} not in this sweep"
-                             f"{did_you_mean(sorted(unknown)[0], have)}; use some of {', '.join(have)}")
+        keep = set(options.some_of("only", o["only"], sorted({r.algo for r in runs})))
         runs = [r for r in runs if r.algo in keep]
     if device is not None:
         if device == "cuda" and o["launcher"] == "local" and not dry_run:
@@ -352,7 +298,7 @@ def run_sweep(argv: list[str], rerun: str | None = None) -> list[dict]:
 
 def main() -> None:
     argv = sys.argv[1:]
-    if not argv or wants_help(argv):
+    if not argv or options.wants_help(argv):
         defs = next((a.partition("=")[2] for a in argv if a.startswith("defs_dir=")), "")
         plan.HERE = Path(defs).expanduser().absolute() if defs and Path(defs).is_dir() else BUILTIN
         # with no arguments the same text, as an error (exit 2): nothing was asked for

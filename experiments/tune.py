@@ -16,17 +16,15 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from caher import options
 from caher.identity import DEFAULT_TRACKING_URI
+from caher.options import OptionError as TuneError  # bad input: one line, exit code 2
 from caher.tracking import redact
 
 OPTIONS = {"trials": "10", "storage": "sqlite:///optuna.db", "study": None, "algo": "td3_caher", "task": "push",
            "last": "2", "seed": "0", "runs_dir": "runs/tune", "tracking_uri": DEFAULT_TRACKING_URI}
 # The defaults of a short run, for a trial's score to arrive in minutes (overridable).
 SHORT = ["train.epochs=3", "train.eval_episodes=20", "train.progress=false"]
-
-
-class TuneError(Exception):
-    pass
 
 
 def space(trial) -> list[str]:
@@ -39,27 +37,10 @@ def space(trial) -> list[str]:
 
 
 def parse(argv: list[str]) -> tuple[dict[str, str], list[str]]:
-    opts, overrides = dict(OPTIONS), []
-    for a in argv:
-        k, sep, v = a.partition("=")
-        if not sep:
-            raise TuneError(f"{a!r} is not key=value: use {', '.join(OPTIONS)}, or a caher-train override such as train.epochs=3")
-        if k in OPTIONS:
-            opts[k] = v
-        elif "." in k:
-            overrides.append(a)
-        else:
-            from caher.validate import did_you_mean
-
-            raise TuneError(f"unknown option {k!r}{did_you_mean(k, OPTIONS)}: use one of {', '.join(OPTIONS)}, "
-                            "or a dotted caher-train override")
+    """(options, the dotted caher-train overrides for every trial, in order)."""
+    _, opts, overrides = options.parse(argv, OPTIONS, dotted=True)
     for key, low in (("trials", 1), ("last", 1), ("seed", 0)):
-        try:
-            ok = int(opts[key]) >= low
-        except ValueError:
-            ok = False
-        if not ok:
-            raise TuneError(f"{key}={opts[key]}: use a whole number >= {low}, e.g. {key}={OPTIONS[key]}")
+        options.whole(key, opts[key], low, f"{key}={OPTIONS[key]}")
     return opts, overrides
 
 
@@ -116,7 +97,7 @@ def tune(argv: list[str]):
 
 
 def main() -> None:
-    if any(a in ("-h", "--help", "help") for a in sys.argv[1:]):
+    if options.wants_help(sys.argv[1:]):
         print(__doc__.strip())
         print(f"\noptions (key=value): {', '.join(f'{k}={v}' for k, v in OPTIONS.items())}")
         return

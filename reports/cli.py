@@ -152,7 +152,7 @@ def _build(args) -> None:
         if args.profile:
             df = df[df["profile"].isin([args.profile, ""])]
         if df.empty:
-            from caher.validate import did_you_mean
+            from caher.options import did_you_mean
 
             raise ReportError(f"no runs of profile {profile} in {', '.join(map(str, paths))}"
                               f"{did_you_mean(profile, profiles)}" + (f"; they hold {', '.join(profiles)}" if profiles else ""))
@@ -398,7 +398,7 @@ def check_profile(args) -> None:
     """A ``--profile`` that is no known profile and has no experiment in the store is refused with the closest
     known one, before any hint repeats it (``make ... PROFILE=<typo>``); a profile of one's own (a defs_dir's)
     passes where its runs are in the store. With ``--from``, the CSVs' own profiles are checked in ``_build``."""
-    from caher.validate import did_you_mean
+    from caher.options import did_you_mean
 
     from .gather import _client
 

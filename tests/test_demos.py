@@ -241,7 +241,7 @@ def test_cli(tmp_path, capsys):
     np.testing.assert_array_equal(eps["action"], ref["action"])
     assert cli_main(["task=push", "colour=red"]) == 2
     err = capsys.readouterr().err
-    assert "unknown key 'colour'" in err and "valid keys are task, quality, count" in err
+    assert "unknown option 'colour'" in err and "valid keys are task, quality, count" in err
     assert cli_main(["standard", "counts=300"]) == 2
     assert cli_main(["info", f"path={out}"]) == 0
     assert json.loads(capsys.readouterr().out)["sha256"] == ds.dataset_hash(out)

@@ -17,6 +17,8 @@ from pathlib import Path
 
 import pytest
 
+from caher.options import wants_help
+
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 COMMANDS = ("caher-train", "caher-sweep", "caher-report", "caher-demos", "caher-tune")
@@ -211,7 +213,7 @@ def check_sweep(args: list[str], monkeypatch) -> None:
         o = decide.parse(args[1:])
         plan.load_yaml("profile", o["profile"])
         return
-    if sweep.wants_help(args):
+    if wants_help(args):
         assert "usage: caher-sweep" in sweep.usage()
         return
 
@@ -254,7 +256,7 @@ def check_demos(args: list[str], tmp_path: Path) -> None:
     """caher-demos: caher/demos/cli.py ``parse`` (every value checked); a ``path=`` that is not here is a file."""
     from caher.demos.cli import parse
 
-    if any(a in ("-h", "--help", "help") for a in args):
+    if wants_help(args):
         return
     stand_in = tmp_path / "demos.npz"
     stand_in.write_bytes(b"")
@@ -271,7 +273,7 @@ def check_tune(args: list[str]) -> None:
     from experiments.train import compose
     from experiments.tune import SHORT, parse
 
-    if any(a in ("-h", "--help", "help") for a in args):
+    if wants_help(args):
         return
     o, overrides = parse(args)
     try:
@@ -289,11 +291,6 @@ def test_a_quoted_command_line_parses(q: Quote, monkeypatch, tmp_path):
         f"{q.where}: {q.text!r} holds a placeholder: write a command that runs, or add it to SKIP with why")
     monkeypatch.chdir(ROOT)  # relative paths (defs_dir=experiments/presets_screen) as from the checkout
     args = list(q.words[1:])
-    from caher.demos.cli import UsageError
-    from experiments.decide import DecideError
-    from experiments.plan import SweepError
-    from experiments.tune import TuneError
-
     refused = None
     try:
         if q.name == "caher-train":
@@ -306,7 +303,7 @@ def test_a_quoted_command_line_parses(q: Quote, monkeypatch, tmp_path):
             check_demos(args, tmp_path)
         else:
             check_tune(args)
-    except (ValueError, SweepError, DecideError, UsageError, TuneError) as e:
+    except ValueError as e:  # every command's bad input: caher.options.OptionError, validate's ValueError
         refused = f"{type(e).__name__}: {e}"
     if refused:
         pytest.fail(f"{q.where}: {q.text}\n  {refused}", pytrace=False)

@@ -257,8 +257,8 @@ def test_a_defs_dir_copy_of_a_grid_with_fewer_axis_values_plans_those_cells_of_t
     pytest.param(["table1", "profile=fast"],
                  "unknown profile 'fast': use one of curves, curves_k3, long, paper, plateau, quick, smoke", marks=pytest.mark.fast),
     pytest.param(["table1", "profile=smoke", "launcher=ray"],
-                 "unknown launcher 'ray': use one of local, slurm, submitit_local", marks=pytest.mark.fast),
-    pytest.param(["table1", "profil=smoke"], "unknown option 'profil=smoke'", marks=pytest.mark.fast),
+                 "launcher=ray: use one of local, slurm, submitit_local", marks=pytest.mark.fast),
+    pytest.param(["table1", "profil=smoke"], "unknown option 'profil' (did you mean profile?)", marks=pytest.mark.fast),
     (["table1", "profile=smoke", "device=gpu"], "device=gpu: use one of cpu, cuda, auto"),  # after the plan: seconds
 ])
 def test_bad_input_is_one_line_listing_the_valid_choices(tmp_path, args, needle, sweep_cli):

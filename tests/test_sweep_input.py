@@ -39,7 +39,7 @@ def _tiny_defs(tmp_path, epochs=1, seeds=(0,)):
     (["table1", "profile=smoke", "dry_run=ture", "only=none"], "dry_run=ture: use true or false"),
     (["table1", "profile=smoke", "probe=maybe", "only=none"], "probe=maybe: use true or false"),
     (["table1", "profile=smoke", "seeds_per_job=x", "only=none"], "seeds_per_job=x: use a whole number"),
-    (["table1", "profile=smoke", "jobs=two"], "jobs='two' is not a number"),
+    (["table1", "profile=smoke", "jobs=two"], "jobs=two: use a whole number >= 0"),
 ])
 def test_bad_input_is_refused_in_one_line_before_anything_is_written(tmp_path, run_python, args, needle):
     t0 = time.monotonic()

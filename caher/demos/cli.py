@@ -27,6 +27,9 @@ import os
 import sys
 import time
 
+from caher import options
+from caher.options import OptionError as UsageError  # bad input: one line, exit code 2
+
 GEN_KEYS = {
     "task": "push",
     "quality": "high",
@@ -61,16 +64,6 @@ EXPORT_KEYS = {  # task/quality/count default to push/high/2000 unless path is g
 COMMANDS = {None: GEN_KEYS, "standard": STD_KEYS, "info": INFO_KEYS, "export-minari": EXPORT_KEYS}
 
 
-class UsageError(Exception):
-    pass
-
-
-def _close(word: str, choices) -> str:
-    from caher.validate import did_you_mean
-
-    return did_you_mean(word, choices)
-
-
 # Seconds per episode and worker of the scripted experts, measured on a 2-core AMD EPYC (AVX2 only): 2000
 # episodes in 77 s with 2 workers (0.077) to 261 s with 1 worker beside other work (0.13).
 EPISODE_S = (0.077, 0.13)
@@ -90,80 +83,42 @@ def check_values(cmd: str | None, opts: dict) -> None:
     """Every value of the command checked before anything is built (``UsageError``, one line with the fix)."""
     from caher.demos.dataset import STANDARD_COUNTS, STANDARD_QUALITIES, STANDARD_TASKS
 
-    tasks = ("push", "pick_and_place", "reach")
-    for key in ("n_envs", "workers"):
-        if key in opts and _int(opts, key) < 1:
-            raise UsageError(f"{key}={opts[key]} must be at least 1: e.g. {key}=1")
-    if "progress" in opts:
-        _bool(opts, "progress")
-    if "seed" in opts and _int(opts, "seed") < 0:
-        raise UsageError(f"seed={opts['seed']} is negative: use a whole number >= 0, e.g. seed=0")
-    if "count" in opts:
-        c = _int(opts, "count")
-        if cmd == "export-minari" and c not in STANDARD_COUNTS:
-            raise UsageError(f"count={c} is not a standard set: use count={'|'.join(map(str, STANDARD_COUNTS))} "
-                             f"or path=<file.npz>{_close(str(c), map(str, STANDARD_COUNTS))}")
-        if c < 1:
-            raise UsageError(f"count={c} must be at least 1: e.g. count=2000")
-    if "task" in opts and opts["task"] not in tasks and not opts["task"].startswith("Fetch"):
-        raise UsageError(f"task={opts['task']}: no scripted expert for it{_close(opts['task'], tasks)}; "
-                         f"use task={'|'.join(tasks)}")
-    if "quality" in opts and opts["quality"] not in STANDARD_QUALITIES:
-        raise UsageError(f"quality={opts['quality']}: use quality=high|low{_close(opts['quality'], STANDARD_QUALITIES)}")
-    for key, valid in (("tasks", STANDARD_TASKS), ("qualities", STANDARD_QUALITIES),
-                       ("counts", tuple(map(str, STANDARD_COUNTS)))):
+    tasks, counts = ("push", "pick_and_place", "reach"), tuple(map(str, STANDARD_COUNTS))
+    for key, low, eg in (("n_envs", 1, "n_envs=10"), ("workers", 1, "workers=1"), ("seed", 0, "seed=0"),
+                         ("count", 1, "count=2000")):
         if key in opts:
-            bad = [x for x in opts[key].split(",") if x and x not in valid]
-            if bad:
-                raise UsageError(f"{key}={opts[key]}: {bad[0]} is not a standard one{_close(bad[0], valid)}; "
-                                 f"use some of {','.join(valid)}")
+            options.whole(key, opts[key], low, eg)
+    if "progress" in opts:
+        options.boolean("progress", opts["progress"])
+    if cmd == "export-minari" and int(opts.get("count", 2000)) not in STANDARD_COUNTS:
+        raise UsageError(f"count={opts['count']} is not a standard set: use count={'|'.join(counts)} or "
+                         f"path=<file.npz>{options.did_you_mean(opts['count'], counts)}")
+    if "task" in opts and opts["task"] not in tasks and not opts["task"].startswith("Fetch"):
+        raise UsageError(f"task={opts['task']}: no scripted expert for it{options.did_you_mean(opts['task'], tasks)}; "
+                         f"use task={'|'.join(tasks)}")
+    if "quality" in opts:
+        options.choice("quality", opts["quality"], STANDARD_QUALITIES)
+    for key, valid in (("tasks", STANDARD_TASKS), ("qualities", STANDARD_QUALITIES), ("counts", counts)):
+        if key in opts:
+            options.some_of(key, opts[key], valid)
     if cmd in ("info", "export-minari") and "path" in opts and not os.path.exists(opts["path"]):
         raise UsageError(f"path={opts['path']} does not exist: name a demo file (.npz) that caher-demos wrote")
 
 
+def _spelled(arg: str) -> str:
+    """``--n-envs=3`` as ``n_envs=3``: a key may have leading dashes and dashes for underscores."""
+    k, sep, v = arg.partition("=")
+    return k.lstrip("-").replace("-", "_") + sep + v if sep else arg
+
+
 def parse(argv: list[str]) -> tuple[str | None, dict[str, str]]:
-    """``[command] key=value ...`` -> (command, options with defaults filled in)."""
-    cmd = None
-    if argv and "=" not in argv[0]:
-        cmd = argv[0]
-        if cmd not in COMMANDS:
-            raise UsageError(f"unknown command {cmd!r}{_close(cmd, [c for c in COMMANDS if c])}: use "
-                             "`caher-demos key=value ...`, `caher-demos standard ...`, "
-                             f"`caher-demos info path=...` or `caher-demos export-minari ...`")
-        argv = argv[1:]
-    keys = COMMANDS[cmd]
-    opts: dict[str, str] = {}
-    for arg in argv:
-        k, sep, v = arg.partition("=")
-        k = k.lstrip("-").replace("-", "_")
-        if not sep or not k:
-            raise UsageError(f"expected key=value, got {arg!r} (valid keys: {', '.join(keys)})")
-        if k not in keys:
-            raise UsageError(f"unknown key {k!r} for `caher-demos{' ' + cmd if cmd else ''}`{_close(k, keys)}: "
-                             f"valid keys are {', '.join(keys)}")
-        opts[k] = v
-    out = {k: v for k, v in keys.items() if v is not None}
-    out.update(opts)
-    if "data_dir" in keys and "data_dir" not in out:
-        out["data_dir"] = os.environ.get("CAHER_DATA", "data")
-    check_values(cmd, out)
-    return cmd, out
-
-
-def _int(opts: dict, key: str) -> int:
-    try:
-        return int(opts[key])
-    except ValueError:
-        raise UsageError(f"{key} must be an integer, got {opts[key]!r}") from None
-
-
-def _bool(opts: dict, key: str) -> bool:
-    v = opts[key].lower()
-    if v in ("1", "true", "yes", "on"):
-        return True
-    if v in ("0", "false", "no", "off"):
-        return False
-    raise UsageError(f"{key} must be true or false, got {opts[key]!r}")
+    """``[command] key=value ...`` -> (command, the options given or with a default, every value checked)."""
+    cmd, given, _ = options.parse([_spelled(a) for a in argv], commands=COMMANDS, name="caher-demos")
+    opts = {k: v for k, v in given.items() if v is not None}
+    if "data_dir" in given and "data_dir" not in opts:
+        opts["data_dir"] = os.environ.get("CAHER_DATA", "data")
+    check_values(cmd, opts)
+    return cmd, opts
 
 
 def _generate(opts: dict) -> None:
@@ -171,7 +126,7 @@ def _generate(opts: dict) -> None:
     from caher.demos.experts import preset
 
     task, quality = opts["task"], opts["quality"]
-    count, seed = _int(opts, "count"), _int(opts, "seed")
+    count, seed = int(opts["count"]), int(opts["seed"])
     try:
         preset(task, quality)
     except ValueError as e:
@@ -184,8 +139,8 @@ def _generate(opts: dict) -> None:
         raise UsageError("give out=<file.npz> (only the standard sets count=2000 seed=0 and count=20000 seed=1 "
                          "have a default path)")
     t0 = time.perf_counter()
-    eps, meta = generate(task, quality, count, seed, n_envs=_int(opts, "n_envs"),
-                         progress=_bool(opts, "progress"), workers=_int(opts, "workers"))
+    eps, meta = generate(task, quality, count, seed, n_envs=int(opts["n_envs"]),
+                         progress=options.boolean("progress", opts["progress"]), workers=int(opts["workers"]))
     path = save(out, eps, meta)
     dt = time.perf_counter() - t0
     print(f"wrote {path}: {count} {meta['quality']}-quality episodes of {meta['env_id']} (seed {seed}), "
@@ -193,12 +148,9 @@ def _generate(opts: dict) -> None:
 
 
 def _standard(opts: dict) -> None:
-    from caher.demos.dataset import STANDARD_COUNTS, ensure_standard, read_metadata
+    from caher.demos.dataset import ensure_standard, read_metadata
 
-    counts = [int(c) for c in opts["counts"].split(",") if c]
-    bad = [c for c in counts if c not in STANDARD_COUNTS]
-    if bad:
-        raise UsageError(f"counts {bad} are not standard: use a subset of {','.join(map(str, STANDARD_COUNTS))}")
+    counts = [int(c) for c in opts["counts"].split(",") if c]  # standard ones (check_values)
     # 2000 before its subsets; order otherwise as given.
     counts = sorted(set(counts), key=lambda c: (c in (20, 200), counts.index(c)))
     t_all = time.perf_counter()
@@ -206,8 +158,8 @@ def _standard(opts: dict) -> None:
         for q in [q for q in opts["qualities"].split(",") if q]:
             for c in counts:
                 t0 = time.perf_counter()
-                path = ensure_standard(opts["data_dir"], task, q, c, log=print, workers=_int(opts, "workers"),
-                                       progress=_bool(opts, "progress"))
+                path = ensure_standard(opts["data_dir"], task, q, c, log=print, workers=int(opts["workers"]),
+                                       progress=options.boolean("progress", opts["progress"]))
                 meta = read_metadata(path)
                 print(f"{path}: success rate {meta['success_rate']:.4f} ({time.perf_counter() - t0:.1f} s)")
     print(f"standard demo sets ready in {opts['data_dir']}/demos ({time.perf_counter() - t_all:.0f} s)")
@@ -225,7 +177,7 @@ def _info(opts: dict) -> None:
 
 def _export_minari(opts: dict) -> None:
     from caher.demos import minari_io
-    from caher.demos.dataset import STANDARD_COUNTS, ensure_standard, load
+    from caher.demos.dataset import ensure_standard, load
 
     given = [k for k in ("task", "quality", "count") if k in opts]
     if "path" in opts and given:
@@ -235,15 +187,12 @@ def _export_minari(opts: dict) -> None:
         src = opts["path"]
     else:
         opts = {"task": "push", "quality": "high", "count": "2000", **opts}
-        count = _int(opts, "count")
-        if count not in STANDARD_COUNTS:
-            raise UsageError(f"count={count} is not a standard set: use count={'|'.join(map(str, STANDARD_COUNTS))} "
-                             f"or path=<file.npz>")
+        count = int(opts["count"])  # a standard one (check_values)
         from caher.demos.dataset import standard_path
 
         src = standard_path(opts["data_dir"], opts["task"], opts["quality"], count)
         if not src.is_file():  # what it builds first, and for how long, before it starts
-            workers = _int(opts, "workers")
+            workers = int(opts["workers"])
             base = standard_path(opts["data_dir"], opts["task"], opts["quality"], 2000)
             if count in (20, 200) and not base.is_file():
                 print(f"export-minari: the standard {count}-episode set is a fixed subset of the 2000-episode one, "
@@ -255,7 +204,7 @@ def _export_minari(opts: dict) -> None:
                 print(f"export-minari: building the standard {count}-episode set first "
                       f"({build_estimate(count, workers)} with workers={workers})", flush=True)
         src = ensure_standard(opts["data_dir"], opts["task"], opts["quality"], count, log=print,
-                              workers=_int(opts, "workers"), progress=_bool(opts, "progress"))
+                              workers=int(opts["workers"]), progress=options.boolean("progress", opts["progress"]))
     t0 = time.perf_counter()
     eps, meta = load(src)
     dataset_id, folder = minari_io.export(eps, meta, dataset_id=opts.get("id"), root=opts.get("root"), source=src)
@@ -267,7 +216,7 @@ def _export_minari(opts: dict) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    if any(a in ("-h", "--help", "help") for a in argv):
+    if options.wants_help(argv):
         print(__doc__.strip())
         return 0
     from caher.demos.dataset import DemoDataError
