@@ -16,7 +16,8 @@ batch without losing its error rate.
    the profile's settings, the new seeds, ``train.evals_per_epoch`` where a speed needs it), exported to
    ``<committed>/decide/<cell>/runs.csv``, and a look is counted for every claim that reads a cell the batch
    grew, not only for those it was planned for (one cell serves several claims). Then the next batch, until the
-   budget is spent or nothing more can be decided.
+   budget is spent or nothing more can be decided. ``algos=td3_caher`` grows only the claims whose every cell runs
+   one of the methods named (the others are held back while their method's preset is still being screened).
 
 Plain data, reports' pure functions and caher-sweep itself: nothing here trains but through caher-sweep."""
 
@@ -36,7 +37,7 @@ from caher.options import OptionError as DecideError  # bad input: one line, exi
 
 OPTIONS = {"profile": "verdicts", "committed": None, "max_seeds": "20", "budget_h": "12", "batch": "5",
            "jobs": "0", "dry_run": "false", "runs_dir": "runs", "data_dir": None, "tracking_uri": None,
-           "state": None, "alpha": "0.05"}
+           "state": None, "alpha": "0.05", "algos": ""}
 STATE_FILE = "decide.json"
 DECIDED = ("yes", "no")
 
@@ -156,8 +157,11 @@ def look(df, per_run, states: dict, max_n: int, alpha: float) -> dict:
 
 # ---- the plan -----------------------------------------------------------------------------------------------
 
-def plan(read: dict, max_n: int, budget_min: float, batch: int) -> tuple[dict[identity.Cell, Growth], list[str]]:
-    """The cells of the next batch and a line per claim saying why it is or is not in it."""
+def plan(read: dict, max_n: int, budget_min: float, batch: int, algos: frozenset[str] = frozenset()
+         ) -> tuple[dict[identity.Cell, Growth], list[str]]:
+    """The cells of the next batch and a line per claim saying why it is or is not in it. With ``algos``, only
+    the claims whose every cell runs one of those methods grow (the others are held back: their method's preset
+    may still change, and seeds added before it does would be stale)."""
     from reports.needs import claim_need, part_need
 
     cells: dict[identity.Cell, Growth] = {}
@@ -179,6 +183,10 @@ def plan(read: dict, max_n: int, budget_min: float, batch: int) -> tuple[dict[id
                          f"max_seeds={max_n}")
             continue
         open_parts = [p for i, p in enumerate(v.parts) if part_need(p, held=i in v.no_parts) is not None]
+        other = sorted({identity.Cell.parse(k).algo for p in open_parts for k in p.cells if k} - algos) if algos else []
+        if other:
+            lines.append(f"  held back (algos={','.join(sorted(algos))}): {name}: reads {', '.join(other)}")
+            continue
         todo.append((need.minutes if math.isfinite(need.minutes) else math.inf, name, need, open_parts))
     for _, name, need, parts in sorted(todo, key=lambda t: t[0]):
         grow = {}
@@ -212,7 +220,8 @@ def print_plan(cells: dict[identity.Cell, Growth], lines: list[str], budget_min:
           f"{budget_min / 60 / max(1, jobs):.1f} h on {jobs} core{'s' if jobs != 1 else ''})")
     for c in sorted(cells.values(), key=lambda c: c.key):
         print(f"  {c.key}: seeds {c.have}..{c.want - 1} at {c.readings} reading{'s' if c.readings > 1 else ''} an "
-              f"epoch, about {c.minutes / 60:.1f} core-hours, for {len(c.claims)} claim{'s' if len(c.claims) != 1 else ''}")
+              f"epoch, about {c.minutes / 60:.1f} core-hours, "
+              f"for {len(c.claims)} claim{'s' if len(c.claims) != 1 else ''}")
     print("claims:")
     for line in lines:
         print(line)
@@ -302,6 +311,7 @@ def run(argv: list[str]) -> dict:
     if not committed.is_dir():
         raise DecideError(f"committed={o['committed']}: no such folder")
     max_n, batch, alpha = int(o["max_seeds"]), int(o["batch"]), float(o["alpha"])
+    algos = frozenset(a for a in o["algos"].split(",") if a)
     dry_run = options.boolean("dry_run", o["dry_run"])
     jobs = int(o["jobs"]) or (os.cpu_count() or 1)
     budget = float(o["budget_h"]) * 60 * jobs  # process minutes: budget_h of wall time on `jobs` cores
@@ -313,7 +323,7 @@ def run(argv: list[str]) -> dict:
         states = {k: s for k, (_, s) in read.items()}
         if not dry_run:
             write_state(state_path, states)  # every look taken is committed before anything else runs
-        cells, lines = plan(read, max_n, budget, batch)
+        cells, lines = plan(read, max_n, budget, batch, algos)
         print_plan(cells, lines, budget, jobs)
         if not cells or dry_run:
             return states
@@ -326,6 +336,10 @@ def main(argv: list[str]) -> None:
 
     from experiments.launch import SweepStopped
 
+    if options.wants_help(argv):
+        print(__doc__.strip())
+        print("\noptions (key=value): " + ", ".join(f"{k}={v if v is not None else ''}" for k, v in OPTIONS.items()))
+        return
     try:
         run(argv)
     except SweepStopped as e:  # a stop in one of its sweeps: the runs resumable, the hint names this command

@@ -59,6 +59,17 @@ def test_the_plan_stays_in_the_caps_and_says_why_a_claim_is_left(committed, caps
     assert "core-hours" in capsys.readouterr().out
 
 
+def test_algos_holds_back_every_claim_that_reads_another_method(committed):
+    df, per_run = decide.load(committed)
+    read = decide.look(df, per_run, {}, max_n=20, alpha=0.05)
+    everything, _ = decide.plan(read, max_n=20, budget_min=1e9, batch=5)
+    assert {c.algo for c in everything} - {"td3_caher"}  # unrestricted, some batch grows another method's cells
+    cells, lines = decide.plan(read, max_n=20, budget_min=1e9, batch=5, algos=frozenset({"td3_caher"}))
+    assert cells and {c.algo for c in cells} == {"td3_caher"}
+    held = [ln for ln in lines if ln.startswith("  held back (algos=td3_caher)")]
+    assert held and len(lines) == len(read)
+
+
 def test_a_dry_run_writes_no_state_and_bad_input_is_one_line(committed, capsys):
     decide.run([f"committed={committed}", "max_seeds=20", "budget_h=1", "dry_run=true", "jobs=1"])
     assert not (committed / decide.STATE_FILE).exists()
