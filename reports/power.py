@@ -208,34 +208,19 @@ def undecidable_reason(design: Design, target: float = 0.8, max_n: int = 400,
     one does. With infinitely many seeds the interval shrinks to [effect − span_a, effect + span_b]: the
     answer is reachable at all only when that span lies wholly on the answer's side."""
     th, e, a, b = design.threshold, design.effect, design.span_a, design.span_b
-    res = (f"not decidable at this resolution: the readings' spans (log {a:.3g} + {b:.3g}) keep the interval "
-           f"from the answer's side at any seed count")
-    side = (f"the assumed effect {e:.3g} is not on the side of {design.answer!r} (threshold {th:.3g}): the "
-            f"power of that answer stays at or below alpha / 2")
+    if design.kind == "within" and design.answer == "yes" and a + b >= 2 * th:
+        return (f"not decidable at this resolution: the readings' spans alone (log {a:.3g} + {b:.3g}) are at "
+                f"least the band's width 2θ = {2 * th:.3g}, so the interval never fits in it")
     if design.kind == "greater":
-        if design.answer == "yes":
-            if e <= th:
-                return side
-            if e - a <= th:
-                return res
-        else:
-            if e >= th:
-                return side
-            if e + b >= th:
-                return res
-    elif design.answer == "yes":
-        if a + b >= 2 * th:
-            return (f"not decidable at this resolution: the readings' spans alone (log {a:.3g} + {b:.3g}) are at "
-                    f"least the band's width 2θ = {2 * th:.3g}, so the interval never fits in it")
-        if abs(e) >= th:
-            return side
-        if not (-th + a < e < th - b):
-            return res
+        wrong_side = e <= th if design.answer == "yes" else e >= th
     else:
-        if abs(e) <= th:
-            return side
-        if not (e - a > th or e + b < -th):
-            return res
+        wrong_side = abs(e) >= th if design.answer == "yes" else abs(e) <= th
+    if wrong_side:
+        return (f"the assumed effect {e:.3g} is not on the side of {design.answer!r} (threshold {th:.3g}): the "
+                f"power of that answer stays at or below alpha / 2")
+    if _limit_unreachable(design):
+        return (f"not decidable at this resolution: the readings' spans (log {a:.3g} + {b:.3g}) keep the interval "
+                f"from the answer's side at any seed count")
     if seeds_needed(design, target, max_n, cfg) is None:
         return f"needs more than {max_n} seeds a side for power {target:g}"
     return None
@@ -256,9 +241,11 @@ def seeds_needed(design: Design, target: float = 0.8, max_n: int = 400, cfg: Sta
 
 
 def _limit_unreachable(design: Design) -> bool:
+    """No seed count reaches the design's answer: the interval's limit [effect − span_a, effect + span_b] does not
+    lie wholly on the answer's side."""
     th, e, a, b = design.threshold, design.effect, design.span_a, design.span_b
     if design.kind == "greater":
-        return not (e - a > th) if design.answer == "yes" else not (e + b < th)
+        return e - a <= th if design.answer == "yes" else e + b >= th
     if design.answer == "yes":
         return not (-th + a < e < th - b)
     return not (e - a > th or e + b < -th)
