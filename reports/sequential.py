@@ -81,14 +81,14 @@ def critical_values(fractions, alpha: float = 0.05, spending: str = "obf") -> li
     for k, t in enumerate(ts):
         total = spend(t, alpha, spending)
         inc = total - spent_before
+        if k > 0:
+            sd = math.sqrt(t - ts[k - 1])
+            wd = dens * _simpson(len(grid)) * (grid[1] - grid[0])  # quadrature weights times the sub-density
         if k == 0:
             c = float(stats.norm.isf(inc)) if inc > 0 else math.inf
         elif inc <= 1e-15:
             c = math.inf
         else:
-            sd = math.sqrt(t - ts[k - 1])
-            mass = grid[1] - grid[0]
-            wd = dens * _simpson(len(grid)) * mass  # quadrature weights times the sub-density
             cross = lambda cc: float(wd @ stats.norm.sf((cc * math.sqrt(t) - grid) / sd)) - inc
             c = float(optimize.brentq(cross, -10.0, 40.0, xtol=1e-10))
         out.append(c)
@@ -99,8 +99,6 @@ def critical_values(fractions, alpha: float = 0.05, spending: str = "obf") -> li
         if k == 0:
             dens = stats.norm.pdf(new / math.sqrt(t)) / math.sqrt(t)
         elif t > ts[k - 1]:
-            sd = math.sqrt(t - ts[k - 1])
-            wd = dens * _simpson(len(grid)) * (grid[1] - grid[0])
             dens = stats.norm.pdf((new[:, None] - grid[None, :]) / sd) / sd @ wd
         else:  # t did not grow (both at 1): the same density, nothing spent
             new = grid
@@ -114,11 +112,6 @@ def boundaries(fractions, alpha: float = 0.05, spending: str = "obf") -> list[fl
     to be taken last. 1.0 at a look that may spend nothing."""
     return [float(2 * stats.norm.cdf(c) - 1) if math.isfinite(c) else 1.0
             for c in critical_values(fractions, alpha, spending)]
-
-
-def nominal_alpha(level: float) -> float:
-    """The one-sided nominal alpha of a two-sided confidence level."""
-    return (1 - level) / 2
 
 
 # ---- a claim's looks, committed beside its CSVs --------------------------------------------------------------
