@@ -386,10 +386,7 @@ def read_log_ratio(a_to, a_before, b_to, b_before, cfg: StatsConfig) -> tuple[fl
     reading, :func:`crossing`) and sits at +inf: from 5 seeds a side the trimmed test removes up to ⌊n/4⌋ of them
     a side exactly (their order is known), so more seeds never leave a bound less reachable; where they are not
     trimmed away the end they reach is unbounded (and the point NaN)."""
-    a_to, a_before, b_to, b_before = (np.where(np.isnan(np.asarray(v, float)), np.inf, np.asarray(v, float))
-                                      for v in (a_to, a_before, b_to, b_before))
-    with np.errstate(divide="ignore"):
-        la_to, la_b, lb_to, lb_b = (np.log(v) for v in (a_to, a_before, b_to, b_before))
+    la_to, la_b, lb_to, lb_b = _log_steps(a_to, a_before, b_to, b_before)
     point = difference(la_to, lb_to, cfg)[0]
     lo = difference(la_b, lb_to, cfg)[1]
     hi = difference(la_to, lb_b, cfg)[2]
@@ -400,10 +397,15 @@ def read_log_ratio(a_to, a_before, b_to, b_before, cfg: StatsConfig) -> tuple[fl
 def log_ratio_p(a_to, a_before, b_to, b_before, shift: float, side: str, cfg: StatsConfig) -> float:
     """:func:`p_beyond` for :func:`read_log_ratio`'s ends: "below" from (a to, b before), the pairing of its
     upper end; "above" from (a before, b to), that of its lower end."""
-    v = [np.where(np.isnan(np.asarray(s, float)), np.inf, np.asarray(s, float)) for s in (a_to, a_before, b_to, b_before)]
-    with np.errstate(divide="ignore"):
-        la_to, la_b, lb_to, lb_b = (np.log(s) for s in v)
+    la_to, la_b, lb_to, lb_b = _log_steps(a_to, a_before, b_to, b_before)
     return p_beyond(la_to, lb_b, shift, side, cfg) if side == "below" else p_beyond(la_b, lb_to, shift, side, cfg)
+
+
+def _log_steps(*steps) -> list[np.ndarray]:
+    """Log env steps as :func:`read_log_ratio` reads them: NaN (never reached) as +inf, 0 as -inf."""
+    arrays = [np.asarray(v, float) for v in steps]
+    with np.errstate(divide="ignore"):
+        return [np.log(np.where(np.isnan(v), np.inf, v)) for v in arrays]
 
 
 def _out(a):
