@@ -7,7 +7,7 @@ The trainer seeds evaluation episode ``i`` of epoch ``epoch`` of a run with seed
 episodes as ``caher.schedule.eval_seed(seed, epoch, i, n)``: every method of a table sees the same starts,
 so the floor over the same (seed, epoch) set is exactly what a policy that never moves the object scores.
 
-Reading the CSV (``read``, ``lookup``) needs pandas only; computing it (``compute``) needs the envs."""
+Reading the CSV (``read``, ``per_epoch``) needs pandas only; computing it (``compute``) needs the envs."""
 
 from __future__ import annotations
 
@@ -20,7 +20,8 @@ from .gather import ReportError
 
 # Committed beside the results folders; every build reads it.
 DEFAULT_PATH = Path(__file__).resolve().parent / "results" / "chance_floor.csv"
-COLUMNS = ["task", "eval_episodes", "seed", "epoch", "episodes", "solved"]
+KEY = ["task", "eval_episodes", "seed", "epoch"]  # a row's key: one epoch's eval episodes of one seed
+COLUMNS = [*KEY, "episodes", "solved"]
 ENV_IDS = {"push": "FetchPush-v4", "pick_and_place": "FetchPickAndPlace-v4"}  # caher.envs.TASKS
 
 
@@ -40,13 +41,13 @@ def read(path: str | Path | None = None) -> pd.DataFrame | None:
 def wanted(runs: pd.DataFrame) -> pd.DataFrame:
     """The (task, eval_episodes, seed, epoch) keys a tidy table's runs evaluated on."""
     keys = runs[runs["eval_episodes"].notna() & runs["task"].isin(list(ENV_IDS))]
-    keys = keys.assign(eval_episodes=keys["eval_episodes"].astype(int))[["task", "eval_episodes", "seed", "epoch"]]
+    keys = keys.assign(eval_episodes=keys["eval_episodes"].astype(int))[KEY]
     return keys.drop_duplicates().sort_values(list(keys.columns)).reset_index(drop=True)
 
 
 def grid(tasks, eval_episodes: int, seeds, epochs) -> pd.DataFrame:
     return pd.DataFrame([(t, int(eval_episodes), int(s), int(e)) for t in tasks for s in seeds for e in epochs],
-                        columns=["task", "eval_episodes", "seed", "epoch"])
+                        columns=KEY)
 
 
 def compute(keys: pd.DataFrame, batch: int = 10, log=print) -> pd.DataFrame:
@@ -75,17 +76,15 @@ def compute(keys: pd.DataFrame, batch: int = 10, log=print) -> pd.DataFrame:
 
 def merge(old: pd.DataFrame | None, new: pd.DataFrame) -> pd.DataFrame:
     """``new`` rows replace ``old`` rows of the same key."""
-    key = ["task", "eval_episodes", "seed", "epoch"]
-    both = new if old is None else pd.concat([old[COLUMNS], new[COLUMNS]]).drop_duplicates(key, keep="last")
-    return both.sort_values(key).reset_index(drop=True)
+    both = new if old is None else pd.concat([old[COLUMNS], new[COLUMNS]]).drop_duplicates(KEY, keep="last")
+    return both.sort_values(KEY).reset_index(drop=True)
 
 
 def missing_keys(keys: pd.DataFrame, table: pd.DataFrame | None) -> pd.DataFrame:
     if table is None or table.empty:
         return keys
-    key = ["task", "eval_episodes", "seed", "epoch"]
-    m = keys.merge(table[key], on=key, how="left", indicator=True)
-    return m[m["_merge"] == "left_only"][key].reset_index(drop=True)
+    m = keys.merge(table[KEY], on=KEY, how="left", indicator=True)
+    return m[m["_merge"] == "left_only"][KEY].reset_index(drop=True)
 
 
 def per_epoch(table: pd.DataFrame | None, task: str, eval_episodes: float, seeds, epochs) -> tuple[np.ndarray | None, str]:
@@ -95,16 +94,15 @@ def per_epoch(table: pd.DataFrame | None, task: str, eval_episodes: float, seeds
     if table is None or not np.isfinite(eval_episodes):
         return None, "none"
     t = table[(table["task"] == task) & (table["eval_episodes"] == int(eval_episodes))]
-    if t.empty:
+    if not t.empty:
+        piv = t.pivot_table(index="seed", columns="epoch", values="solved", aggfunc="sum") / int(eval_episodes)
+        have = piv.reindex(index=list(seeds), columns=list(epochs))
+        if have.notna().all().all():
+            return have.to_numpy(float), "same"
+    else:
         t = table[table["task"] == task]  # another eval-episode count: still the same start distribution
         if t.empty:
             return None, "none"
-        rate = t["solved"].sum() / t["episodes"].sum()
-        return np.full((len(seeds), len(epochs)), rate), "pooled"
-    piv = t.pivot_table(index="seed", columns="epoch", values="solved", aggfunc="sum") / int(eval_episodes)
-    have = piv.reindex(index=list(seeds), columns=list(epochs))
-    if have.notna().all().all():
-        return have.to_numpy(float), "same"
     rate = t["solved"].sum() / t["episodes"].sum()
     return np.full((len(seeds), len(epochs)), rate), "pooled"
 
