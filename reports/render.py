@@ -307,10 +307,7 @@ def render_lambda_clips(dirs: dict[str, Path], out: Path, eval_seed: int | None 
     if eval_seed is None:
         eval_seed = default_eval_seed(dirs[present[0]])
     info_file = out / CLIPS / INFO
-    try:
-        info = json.loads(info_file.read_text()) if info_file.is_file() else {}
-    except ValueError:
-        info = {}
+    info = _read_info(info_file)
     clips = []
     for lam in present:
         c = render(dirs[lam], clip_path(out, lam, ext), eval_seed, frames, width, height)
@@ -326,15 +323,20 @@ def render_lambda_clips(dirs: dict[str, Path], out: Path, eval_seed: int | None 
     return clips
 
 
+def _read_info(path: Path):
+    """What clips.json says (empty where it is missing or no JSON)."""
+    try:
+        return json.loads(path.read_text()) if path.is_file() else {}
+    except ValueError:
+        return {}
+
+
 def clips_in(out: Path) -> list[tuple[str, Path, dict]]:
     """The clips a report folder holds, ``(λ, file, what clips.json says of it)``, by λ."""
     folder = out / CLIPS
     if not folder.is_dir():
         return []
-    try:
-        info = json.loads((folder / INFO).read_text()) if (folder / INFO).is_file() else {}
-    except ValueError:
-        info = {}
+    info = _read_info(folder / INFO)
     found = []
     for p in folder.iterdir():
         if p.suffix.lower() in FORMATS and p.name.startswith("lambda-") and p.is_file():
