@@ -147,9 +147,9 @@ def gather(profile: str, uri: str = DEFAULT_URI, unfinished: bool = False) -> tu
     client = _client(uri)
     if client is None:
         raise ReportError(f"no MLflow store at {uri}, so no runs in experiment {name}: {what_to_run(profile)}")
-    if client.get_experiment_by_name(name) is None:
-        raise ReportError(f"no finished runs in experiment {name} at {uri} (no such experiment): {what_to_run(profile)}")
     exp = client.get_experiment_by_name(name)
+    if exp is None:
+        raise ReportError(f"no finished runs in experiment {name} at {uri} (no such experiment): {what_to_run(profile)}")
     rows, skipped = [], {}
     unkeyed = Cell.unkeyed_columns()  # a cell axis added after a run: the value it had (its tag lacking)
     for run in _runs(client, exp.experiment_id):
@@ -221,10 +221,7 @@ def read_union(paths: list[Path], finished: bool = False) -> tuple[pd.DataFrame,
     A run in two files (same run_id) counts once; two runs of the same cell and seed are an error, since every
     table takes one run per cell and seed. Runs not finished (``export --unfinished``) are left out with
     ``finished``, else kept where no finished run has their cell and seed."""
-    frames = []
-    for p in paths:
-        df = read_csv(p)
-        frames.append(df.assign(_file=str(p)))
+    frames = [read_csv(p).assign(_file=str(p)) for p in paths]
     df = pd.concat(frames, ignore_index=True).drop_duplicates(["run_id", "epoch"])
     agg = {"cell": ("cell", "first"), "seed": ("seed", "first"), "file": ("_file", "first")}
     if "status" in df:
