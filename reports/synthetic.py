@@ -16,6 +16,7 @@ from caher.identity import Cell
 
 from . import paper
 from .gather import normalize
+from .stats import ema  # eq. 20 as the trainer logs it
 
 # Final success level and speed (epochs to half of it) per (algo, task, quality): the paper's ordering.
 LEVEL = {"gail": 0.86, "ddpg": 0.3, "ddpg_her": 0.99, "ddpgfd": 1.0, "td3_caher": 1.0}
@@ -102,7 +103,7 @@ def records(seeds=(0, 1, 2), epochs: int = 20, eval_episodes: int = 20, level: d
             steps = np.arange(1, epochs + 1) * 100 * 50
             wall = np.cumsum(np.full(epochs, 60.0 + 5 * seed + (30.0 if c["algo"] == "gail" else 0.0)))
             lam = float(c["l2"])
-            metrics = {"eval/success_rate": raw, "eval/success_rate_ema": np.asarray(_ema(raw)),
+            metrics = {"eval/success_rate": raw, "eval/success_rate_ema": np.asarray(ema(raw)),
                        "eval/final_distance": 0.2 * (1 - raw),
                        "eval/action_jitter": np.full(epochs, 0.04 / (1 + lam)) * (1 + 0.05 * seed),
                        "train/success_rate": raw * 0.9, "env_steps": steps, "episodes": steps / 50, "updates": steps,
@@ -117,12 +118,6 @@ def records(seeds=(0, 1, 2), epochs: int = 20, eval_episodes: int = 20, level: d
                 params["demos.success_rate"] = str(DEMO_RATE[(c["task"], c["quality"])])
             out.append({"cell": c, "seed": seed, "tags": tags, "params": params, "metrics": metrics})
     return out
-
-
-def _ema(raw):
-    from .stats import ema  # eq. 20 as the trainer logs it
-
-    return ema(raw)
 
 
 def frame(recs: list[dict]) -> pd.DataFrame:
