@@ -290,7 +290,7 @@ def _floor(args) -> None:
 
 
 def _curves(args) -> None:
-    from .tables import seed_curves_md
+    from .tables import against_md, epochs_table_md, seed_curves_md
 
     if args.from_csv:
         df, _ = read_union(csv_files(args.from_csv))
@@ -303,14 +303,9 @@ def _curves(args) -> None:
     if df.empty:
         raise ReportError(f"no finished runs{' of ' + args.algo if args.algo else ''} there")
     if args.at:
-        from .stats import StatsConfig
-        from .tables import epochs_table_md
-
         at = [int(e) for e in _span(args.at)]
         print(epochs_table_md(df, at, StatsConfig(), args.window))
         if args.against:
-            from .tables import against_md
-
             try:
                 print("\n" + against_md(df, args.against, at[-1], StatsConfig(), args.window))
             except ValueError as e:
