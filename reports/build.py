@@ -20,7 +20,7 @@ from . import floor as floor_lib
 from . import trajectories as traj_lib
 from .gather import write_csv
 from .paper import COLOR, EXTRA_COLORS, FIGURES, LABEL, MAKE_TARGET
-from .stats import StatsConfig, seed_wall_time_s
+from .stats import StatsConfig, final, seed_wall_time_s
 
 ROOT = Path(__file__).resolve().parents[1]  # the project
 
@@ -190,13 +190,8 @@ def build(df: pd.DataFrame, info: dict, out: Path, cfg: StatsConfig, trajectorie
                 lacking[(exp, task)] = (f"no runs of {', '.join(absent)} on {task}: "
                                         f"run `make {MAKE_TARGET[exp]} PROFILE={profile}`")
                 t.notes.append(lacking[(exp, task)])
-        if any(g.values()):
-            entries.append(_table_entry(t, out))
-        else:
-            entries.append(Entry("table", t.title, t.reproduces, missing=missing(exp, profile, t.title.split(":")[0])))
-    for fig in FIGURES:
-        if fig.kind != "methods":
-            continue
+        entries.append(_table_entry(t, out, any(g.values()), missing(exp, profile, t.title.split(":")[0])))
+    for fig in (f for f in FIGURES if f.kind == "methods"):
         g = (g1 if fig.experiment == "table1" else g2)[fig.task]
         what = f"Figure {fig.num} ({fig.task}, {fig.quality})"
         if not g:
@@ -212,10 +207,7 @@ def build(df: pd.DataFrame, info: dict, out: Path, cfg: StatsConfig, trajectorie
     for exp, kind in (("demos", "count"), ("ratio", "ratio")):
         t, groups = tables.grid_table(df, exp, ctx)
         grid_groups[exp] = groups
-        if len(t.numbers):
-            entries.append(_table_entry(t, out))
-        else:
-            entries.append(Entry("table", t.title, t.reproduces, missing=missing(exp, profile, t.title)))
+        entries.append(_table_entry(t, out, len(t.numbers) > 0, missing(exp, profile, t.title)))
         by, key, label, _ = tables.GRID[exp]
         order = sorted({v for g in groups.values() for v in g}, key=key)
         for fig in (f for f in FIGURES if f.kind == kind):
@@ -244,10 +236,7 @@ def build(df: pd.DataFrame, info: dict, out: Path, cfg: StatsConfig, trajectorie
         entries.append(Entry("table", "Trajectory table: one row per (run, evaluation episode, step)",
                              "the input of Figures 14-15 and of the object's smoothness", [home]))
     tj, gj = tables.grid_table(df, "lambda", ctx, per_run)
-    if len(tj.numbers):
-        entries.append(_table_entry(tj, out))
-    else:
-        entries.append(Entry("table", tj.title, tj.reproduces, missing=missing("lambda", profile, "the action-loss table")))
+    entries.append(_table_entry(tj, out, len(tj.numbers) > 0, missing("lambda", profile, "the action-loss table")))
     traj_missing = info.get("traj_missing", f"caher-report trajectories --profile {profile} -o {shown_path(out)}/{traj_lib.FILE}")
     entries += _lambda_figures(lam_rows, per_run, traj, gj["jitter"], ctx, out, profile, traj_missing, formats)
 
@@ -260,7 +249,7 @@ def build(df: pd.DataFrame, info: dict, out: Path, cfg: StatsConfig, trajectorie
     claims_lib.frame(verdicts).to_csv(out / "claims.csv", index=False)
     entries.insert(1, Entry("claims", "The paper's claims", "the paper's qualitative claims about Tables 1-2 and "
                                                               "Figures 6-15", [out / "claims.md", out / "claims.csv"],
-                            markdown=md, html=claims_lib.html(verdicts, cfg, _html)))
+                            markdown=md, html=claims_lib.html(verdicts, cfg, code_html)))
     prov = provenance(df, info, ctx, floor_path)
     return Report(out, entries, prov, notes, bottom_line(verdicts, {"table1": t1, "table2": t2}, df, prov))
 
@@ -272,13 +261,10 @@ def bottom_line(verdicts, tables_: dict, df: pd.DataFrame, prov: dict) -> list[s
 
     out = []
     if verdicts:
-        counts = {a: sum(v.answer is a for v in verdicts) for a in Answer}
-        shown = ", ".join(f"{n} {render}" for a, render in ((Answer.YES, "yes"), (Answer.NO, "no"),
-                                                         (Answer.UNSURE, "cannot tell"),
-                                                         (Answer.NOT_REACHED, "not reached in this budget"),
-                                                         (Answer.TOO_FEW, "too few seeds"), (Answer.NO_RUNS, "no runs"),
-                                                         (Answer.NO_TABLE, "no trajectory table"))
-                          if (n := counts[a]) or a in (Answer.YES, Answer.NO, Answer.UNSURE))
+        order = (Answer.YES, Answer.NO, Answer.UNSURE, Answer.NOT_REACHED, Answer.TOO_FEW, Answer.NO_RUNS, Answer.NO_TABLE)
+        counts = {a: sum(v.answer is a for v in verdicts) for a in order}
+        shown = ", ".join(f"{n} {'not reached in this budget' if a is Answer.NOT_REACHED else a.value}"
+                          for a, n in counts.items() if n or a in (Answer.YES, Answer.NO, Answer.UNSURE))
         out.append(f"The paper's claims: {len(verdicts)} judged, {shown} (a yes or no needs 5 seeds a side; every "
                    f"undecided claim says what would decide it).")
     for name, t in tables_.items():
@@ -348,17 +334,20 @@ def _fig_title(f) -> str:
     return f"Figure {f.num}: {paper.TASK_LABEL[f.task]}{q}, {what}"
 
 
-def _table_entry(t: tables.Table, out: Path) -> Entry:
+def _table_entry(t: tables.Table, out: Path, built: bool = True, why: str = "") -> Entry:
+    """A table's entry, its files written; not ``built``: the entry says ``why``."""
+    if not built:
+        return Entry("table", t.title, t.reproduces, missing=why)
     files = t.write(out)
-    html = t.html() + "".join(f"<p class='note'>{_html(n)}</p>" for n in t.notes)
+    html = t.html() + "".join(f"<p class='note'>{code_html(n)}</p>" for n in t.notes)
     return Entry("table", t.title, t.reproduces, files, markdown=t.markdown(), html=html)
 
 
-def _html(s: str) -> str:
-    """Escaped text with `code` spans as <code>."""
+def code_html(s) -> str:
+    """Escaped text with Markdown `code` spans as <code>."""
     import html
 
-    return re.sub(r"`([^`]+)`", r"<code>\1</code>", html.escape(s))
+    return re.sub(r"`([^`]+)`", r"<code>\1</code>", html.escape(str(s)))
 
 
 def _lambda_figures(rows: pd.DataFrame, per_run, traj, jitter: dict, ctx: tables.Context, out: Path, profile: str,
@@ -373,8 +362,7 @@ def _lambda_figures(rows: pd.DataFrame, per_run, traj, jitter: dict, ctx: tables
     steps = traj_lib.per_step(traj)
     lost = sorted(set(rows["action_l2"]) - set(per_run["action_l2"]), key=float)
     note = f"no trajectories of λ = {', '.join(lost)}" if lost else ""
-    jit = {lam: c.raw[:, -min(ctx.cfg.final_window, c.raw.shape[1]):].mean(axis=1)
-           for lam, c in jitter.get(("pick_and_place", "high"), {}).items()}
+    jit = {lam: final(c.raw, ctx.cfg.final_window) for lam, c in jitter.get(("pick_and_place", "high"), {}).items()}
     used = ", ".join(sorted(set(per_run["used"])))
     out_entries = []
     for f in figs:

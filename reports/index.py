@@ -10,7 +10,7 @@ import re
 import unicodedata
 from pathlib import Path
 
-from .build import Report
+from .build import Report, code_html
 
 CSS = """
 body{font-family:system-ui,sans-serif;max-width:1180px;margin:1.5em auto;padding:0 1em;color:#222;line-height:1.4}
@@ -30,11 +30,6 @@ div.clips{display:flex;flex-wrap:wrap;gap:1%}div.clips figure{width:24%;margin:.
 
 def _rel(p: Path, out: Path) -> str:
     return os.path.relpath(p, out).replace(os.sep, "/")
-
-
-def _code(s: str) -> str:
-    """Escaped text with Markdown `code` spans as <code>."""
-    return re.sub(r"`([^`]+)`", r"<code>\1</code>", html.escape(str(s)))
 
 
 def anchor(title: str) -> str:
@@ -72,23 +67,23 @@ def write(report: Report) -> tuple[Path, Path]:
          f"<style>{CSS}</style></head><body>", "<h1>caher reproduction report</h1>"]
     for n in report.notes[:1] if report.notes and report.notes[0].startswith("These runs learn nothing") else []:
         md += [f"**{n}**", ""]
-        h.append(f"<p class='top'><b>{_code(n)}</b></p>")
+        h.append(f"<p class='top'><b>{code_html(n)}</b></p>")
     notes = [n for n in report.notes if not n.startswith("These runs learn nothing")]
     md += [intro, ""]
     h.append("<p>Reproduces the figures and tables of <i>Efficient hindsight reinforcement learning using "
              "demonstrations for robotic tasks with sparse rewards</i> from the runs of one profile.</p>")
     if report.bottom:
         md += ["## Bottom line", ""] + [f"- {b}" for b in report.bottom] + [""]
-        h.append("<h2>Bottom line</h2><ul class='bottom'>" + "".join(f"<li>{_code(b)}</li>" for b in report.bottom)
+        h.append("<h2>Bottom line</h2><ul class='bottom'>" + "".join(f"<li>{code_html(b)}</li>" for b in report.bottom)
                  + "</ul>")
     md += ["## Provenance", ""]
     md += [f"- {k}: {v}" for k, v in report.provenance.items()]
     h.append("<h2>Provenance</h2><table class='prov'>")
-    h += [f"<tr><td>{html.escape(k)}</td><td>{_code(v)}</td></tr>" for k, v in report.provenance.items()]
+    h += [f"<tr><td>{html.escape(k)}</td><td>{code_html(v)}</td></tr>" for k, v in report.provenance.items()]
     h.append("</table>")
     for n in notes:
         md += ["", f"*{n}*"]
-        h.append(f"<p class='note'>{_code(n)}</p>")
+        h.append(f"<p class='note'>{code_html(n)}</p>")
 
     # Heading ids in the order the page has them (the headings above, then the contents, then each entry's).
     ids = Anchors()
@@ -116,7 +111,7 @@ def write(report: Report) -> tuple[Path, Path]:
         md += ["", "## Not built", "", "Each with the command that builds it:", ""]
         md += [f"- {e.title}: {e.missing}" for e in absent]
         h.append("<h2>Not built</h2><p>Each with the command that builds it:</p><ul>"
-                 + "".join(f"<li>{html.escape(e.title)}: {_code(e.missing)}</li>" for e in absent) + "</ul>")
+                 + "".join(f"<li>{html.escape(e.title)}: {code_html(e.missing)}</li>" for e in absent) + "</ul>")
     clips_at, clips_md, clips_h = _clips(report)
     for i, e in enumerate(report.entries):
         if i == clips_at:
@@ -125,11 +120,11 @@ def write(report: Report) -> tuple[Path, Path]:
         h.append(f"<h2 id='e{i}'>{html.escape(e.title)}</h2><p>Reproduces: {html.escape(e.reproduces)}</p>")
         md += ["", f"## {e.title}", "", f"Reproduces: {e.reproduces}", ""]
         if e.missing:
-            h.append(f"<p class='missing'>Not built: {_code(e.missing)}</p>")
+            h.append(f"<p class='missing'>Not built: {code_html(e.missing)}</p>")
             md.append(f"Not built: {e.missing}")
             continue
         if e.note:
-            h.append(f"<p class='missing'>{_code(e.note)}</p>")
+            h.append(f"<p class='missing'>{code_html(e.note)}</p>")
             md += [f"*{e.note}*", ""]
         files = [p for p in e.files if p.exists()]
         links = " · ".join(f"<a href='{_rel(p, out)}'>{p.suffix[1:]}: {_rel(p, out)}</a>" for p in files)
@@ -194,7 +189,7 @@ def _clips(report: Report) -> tuple[int, list[str], list[str]]:
         why = render.unavailable()
         line = (f"No clips: {why}; then `{cmd}`." if why else
                 f"No clips: `{cmd}` renders one evaluation episode per λ (seed 0's runs, one eval seed) into clips/.")
-        return at, md + [line, ""], [f"<p class='note'>{_code(line)}</p>"]
+        return at, md + [line, ""], [f"<p class='note'>{code_html(line)}</p>"]
     seeds = sorted({str(i.get("eval_seed")) for _, _, i in found if i.get("eval_seed") is not None})
     line = (f"One deterministic evaluation episode per λ, rendered by MuJoCo from each run's policy.pt "
             f"({'eval seed ' + ', '.join(seeds) if seeds else 'eval seed unknown'}); `{cmd}` renders them again.")
@@ -211,5 +206,5 @@ def _clips(report: Report) -> tuple[int, list[str], list[str]]:
             md.append(f"[{caption} ({p.name})]({src})")
             media = f"<video src='{src}' controls loop muted></video>"
         cells.append(f"<figure>{media}<figcaption>{html.escape(caption)}</figcaption></figure>")
-    h += [f"<p class='note'>{_code(line)}</p>", f"<div class='clips'>{''.join(cells)}</div>"]
+    h += [f"<p class='note'>{code_html(line)}</p>", f"<div class='clips'>{''.join(cells)}</div>"]
     return at, md + [""], h
