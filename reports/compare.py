@@ -23,7 +23,7 @@ import pandas as pd
 from . import floor as floor_lib
 from .claims import LEVEL_BAND, SPEED_BAND, Part, Side, compare
 from .gather import ReportError, read_csv
-from .stats import Answer, Curves, StatsConfig, aggregate, best_smoothed, common, curves, per_seed, seed_band
+from .stats import Answer, Curves, StatsConfig, aggregate, best_smoothed, common, curves, per_seed
 from .tables import Context, _steps, agg_cell
 
 MINE, COMMITTED = "mine", "committed"
@@ -75,12 +75,9 @@ def budgets(rows: pd.DataFrame) -> dict[str, tuple[float, ...]]:
     runs = rows.groupby("run_id")
     out = {}
     for col in BUDGET:
-        if col == "updates_per_epoch":
-            if "updates" not in rows:
-                vals = []
-            else:
-                vals = [float(np.nanmedian(np.diff(g.sort_values("epoch")["updates"].to_numpy(float), prepend=0.0)))
-                        for _, g in runs if np.isfinite(g["updates"]).any()]
+        if col == "updates_per_epoch" and "updates" in rows:
+            vals = [float(np.nanmedian(np.diff(g.sort_values("epoch")["updates"].to_numpy(float), prepend=0.0)))
+                    for _, g in runs if np.isfinite(g["updates"]).any()]
         elif col in rows:
             vals = runs[col].first().to_numpy(float)
         else:
@@ -136,11 +133,9 @@ def read(ctx: Context, task: str, mine: Curves, committed: Curves, quantity: str
     the band's edge (higher: mine − committed > LEVEL_BAND; faster: committed / mine > SPEED_BAND)."""
     a, b = Side(MINE, task, mine), Side(COMMITTED, task, committed)
     if quantity == "final":
-        band, names = LEVEL_BAND, (ALIKE, HIGHER, LOWER)
-        what = "final success"
+        band, names, what = LEVEL_BAND, (ALIKE, HIGHER, LOWER), "final success"
     else:
-        band, names = math.log(SPEED_BAND), (ALIKE, FASTER, SLOWER)
-        what = "speed"
+        band, names, what = math.log(SPEED_BAND), (ALIKE, FASTER, SLOWER), "speed"
     up, down = (a, b) if quantity == "final" else (b, a)  # speed: more env steps is slower
     parts = {
         names[0]: compare(ctx, a, b, quantity, "within", band, make, f"{what} of mine alike the committed"),
@@ -336,19 +331,15 @@ def frame(cmp: Comparison) -> pd.DataFrame:
 def figure(c: Cell, cfg: StatsConfig, out: Path) -> Path:
     """The two sides' success curves (eq. 20, seed mean, band: range over seeds, as reports.figures draws them),
     mine dashed."""
-    from .figures import plt, save
+    from .figures import band, ema_label, plt, save, seeds
 
     f, ax = plt.subplots(figsize=(6.4, 4.0))
     for label, color, ls, cur in ((COMMITTED, "tab:blue", "-", c.committed), (MINE, "tab:orange", "--", c.mine)):
-        mean = cur.smooth.mean(axis=0)
-        ax.plot(cur.epochs, mean, color=color, ls=ls, lw=1.8, marker="o" if len(cur.epochs) <= 12 else None, ms=3.5,
-                label=f"{label} ({cur.n} seed{'s' if cur.n != 1 else ''})")
-        lo, hi = seed_band(cur.smooth)
-        if np.isfinite(lo).any():
-            ax.fill_between(cur.epochs, lo, hi, color=color, alpha=0.18, lw=0)
+        band(ax, cur.epochs, cur.smooth, color, f"{label} ({seeds(cur.n)})", ls=ls, lw=1.8,
+             marker="o" if len(cur.epochs) <= 12 else None, ms=3.5)
     ax.set_ylim(-0.02, 1.02)
     ax.set_xlabel("epoch")
-    ax.set_ylabel(f"success rate (EMA, β = {cfg.beta}, {'anchored' if cfg.ema == 'anchored' else 'bias-corrected'})")
+    ax.set_ylabel(ema_label(cfg))
     ax.set_title(c.cell + (f"\n{c.budget_line}" if c.budget_line else ""), fontsize=9)
     ax.legend(loc="lower right", fontsize=8.5, title="seed mean, band: range over seeds", title_fontsize=8.5)
     return save(f, out / slug(c.cell), ("png",))[0]

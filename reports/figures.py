@@ -35,6 +35,15 @@ def save(fig, path: Path, formats=("png", "pdf")) -> list[Path]:
 FLOOR_COLOR = "0.45"
 
 
+def seeds(n: int) -> str:
+    return f"{n} seed{'s' if n != 1 else ''}"
+
+
+def ema_label(cfg: StatsConfig) -> str:
+    """The y label of a curve smoothed by eq. 20."""
+    return f"success rate (EMA, β = {cfg.beta}, {'anchored' if cfg.ema == 'anchored' else 'bias-corrected'})"
+
+
 def learning_curves(fig: Figure, lines: list[tuple[str, str, Curves]], demo_rate: float | None, cfg: StatsConfig,
                     out: Path, x: str = "epoch", floor: float | None = None, formats=("png", "pdf")) -> list[Path]:
     """One learning-curve figure: ``lines`` are (label, colour, Curves); the mean over seeds of the smoothed
@@ -43,12 +52,8 @@ def learning_curves(fig: Figure, lines: list[tuple[str, str, Curves]], demo_rate
     n_epochs = max((len(c.epochs) for *_, c in lines), default=1)
     marker = "o" if n_epochs <= 12 else None  # a short run's points (one epoch is no line)
     for label, color, c in lines:
-        mean = c.smooth.mean(axis=0)
         xs = c.epochs if x == "epoch" else np.nanmean(c.env_steps, axis=0)
-        ax.plot(xs, mean, color=color, lw=1.8, marker=marker, ms=3.5, label=f"{label} ({c.n} seed{'s' if c.n != 1 else ''})")
-        lo, hi = seed_band(c.smooth)
-        if np.isfinite(lo).any():
-            ax.fill_between(xs, lo, hi, color=color, alpha=0.18, lw=0)
+        band(ax, xs, c.smooth, color, f"{label} ({seeds(c.n)})", lw=1.8, marker=marker, ms=3.5)
     if demo_rate is not None and np.isfinite(demo_rate):
         ax.axhline(demo_rate, color=DEMO_COLOR, ls="--", lw=1.5, label=f"demonstrations ({demo_rate:.3f})")
     if floor is not None and np.isfinite(floor):
@@ -67,7 +72,7 @@ def learning_curves(fig: Figure, lines: list[tuple[str, str, Curves]], demo_rate
         else:
             ax.xaxis.set_major_locator(MaxNLocator(integer=True))
             ax.set_xlim(1, n_epochs)
-    ax.set_ylabel(f"success rate (EMA, β = {cfg.beta}, {'anchored' if cfg.ema == 'anchored' else 'bias-corrected'})")
+    ax.set_ylabel(ema_label(cfg))
     ax.set_title(f"Fig. {fig.num}: {TASK_LABEL[fig.task]}, {fig.quality}-quality demos" +
                  {"methods": "", "count": ", number of demos", "ratio": ", demo:agent ratio"}[fig.kind], fontsize=10)
     ax.legend(loc="center left", bbox_to_anchor=(1.01, 0.5), fontsize=8.5, frameon=False,
@@ -81,9 +86,9 @@ def _lam_color(lam: str) -> str:
     return paper.LAMBDA_COLOR.get(lam, "gray")
 
 
-def _band(ax, xs, m: np.ndarray, color: str, label: str):
-    """Seed mean of (seeds x steps) ``m`` with the range over seeds."""
-    ax.plot(xs, m.mean(axis=0), color=color, lw=1.6, label=label)
+def band(ax, xs, m: np.ndarray, color: str, label: str, **line):
+    """Seed mean of (seeds x steps) ``m`` with the range over seeds (``line``: the mean's style, default lw 1.6)."""
+    ax.plot(xs, m.mean(axis=0), color=color, label=label, **{"lw": 1.6, **line})
     lo, hi = seed_band(m)
     if np.isfinite(lo).any():
         ax.fill_between(xs, lo, hi, color=color, alpha=0.18, lw=0)
@@ -100,7 +105,7 @@ def lam_units(lam: str, sep: str = " ") -> str:
 
 def _lam_label(lam: str, runs) -> str:
     r = runs[runs["action_l2"] == lam]
-    return f"{lam_units(lam)}, {len(r)} seed{'s' if len(r) != 1 else ''}, {int(r['episodes'].min())} episodes each"
+    return f"{lam_units(lam)}, {seeds(len(r))}, {int(r['episodes'].min())} episodes each"
 
 
 def trajectories(fig: Figure, steps: dict, runs, out: Path, formats=("png", "pdf")) -> list[Path]:
@@ -111,8 +116,8 @@ def trajectories(fig: Figure, steps: dict, runs, out: Path, formats=("png", "pdf
     for lam in lams:
         d = steps[lam]
         xs = np.arange(d["distance"].shape[1])
-        _band(a1, xs, d["distance"], _lam_color(lam), _lam_label(lam, runs))
-        _band(a2, xs, d["height"], _lam_color(lam), _lam_label(lam, runs))
+        band(a1, xs, d["distance"], _lam_color(lam), _lam_label(lam, runs))
+        band(a2, xs, d["height"], _lam_color(lam), _lam_label(lam, runs))
     a1.axhline(0.05, color="red", ls="--", lw=1, label="success: within 5 cm")
     a1.set_ylabel("object to target (m)")
     a2.set_ylabel("object height above its start (m)")
@@ -135,7 +140,7 @@ def speeds(fig: Figure, steps: dict, runs, out: Path, formats=("png", "pdf")) ->
     f, axes = plt.subplots(1, len(lams), figsize=(3.0 * len(lams) + 0.6, 3.2), sharey=True, squeeze=False)
     for ax, lam, tag in zip(axes[0], lams, "abcdefgh"):
         v = steps[lam]["speed"]
-        _band(ax, np.arange(v.shape[1]), v, _lam_color(lam), _lam_label(lam, runs))
+        band(ax, np.arange(v.shape[1]), v, _lam_color(lam), _lam_label(lam, runs))
         ax.set_title(f"({tag}) {lam_units(lam, chr(10))}", fontsize=10)
         ax.set_xlabel("step")
     axes[0][0].set_ylabel("object speed (m/s)")
