@@ -19,13 +19,13 @@ resolution the speed was read at), rendered to text only at the end (:meth:`Part
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from itertools import combinations
 
 import numpy as np
 import pandas as pd
 
-from .paper import LABEL, OURS, PAPER_DEMO_SUCCESS, TASK_LABEL, TASKS
+from .paper import LABEL, OURS, PAPER_DEMO_SUCCESS, TASK_LABEL
 from .stats import (NO, UNSURE, YES, Answer, Curves, common, difference, difference_method, final, holm, judge,
                     log_ratio_p, p_beyond, per_seed, read_log_ratio)
 from .tables import AT_CHANCE_MARGIN, Context, _signed, _steps
@@ -136,10 +136,8 @@ class Verdict:
         if len(self.parts) == 1:
             return self.parts[0].answer_text()
         p0 = self.parts[0]
-        if self.answer is Answer.NO_RUNS:
-            return next(p.answer_text() for p in self.parts if p.answer is Answer.NO_RUNS)
-        if self.answer is Answer.NO_TABLE:
-            return next(p.answer_text() for p in self.parts if p.answer is Answer.NO_TABLE)
+        if self.answer in (Answer.NO_RUNS, Answer.NO_TABLE):
+            return next(p.answer_text() for p in self.parts if p.answer is self.answer)
         n = min(p.n for p in self.parts if p.answer is Answer.TOO_FEW) if self.answer is Answer.TOO_FEW else 0
         return render_answer(self.answer, n, p0.cfg_threshold, p0.command)
 
@@ -192,9 +190,14 @@ def all_of(parts: list[Part]) -> tuple[Answer, tuple[int, ...]]:
 
 # ---- comparisons -------------------------------------------------------------------------------------------
 
-def _budget(a: Curves, b: Curves) -> str:
-    steps = np.nanmean([np.nanmean(a.env_steps[:, -1]), np.nanmean(b.env_steps[:, -1])])
-    return f"{a.n} vs {b.n} seeds × {len(a.epochs)} epochs, {_steps(steps)} env steps per seed"
+def _budget(*cs: Curves) -> str:
+    """The seeds, epochs and env steps a comparison was judged on (a side's env steps: its seeds' mean)."""
+    steps = np.nanmean([_end_steps(c) for c in cs])
+    return f"{' vs '.join(str(c.n) for c in cs)} seeds × {len(cs[0].epochs)} epochs, {_steps(steps)} env steps per seed"
+
+
+def _end_steps(c: Curves) -> float:
+    return float(np.nanmean(c.env_steps[:, -1]))
 
 
 def _seed_minutes(c: Curves) -> float:
@@ -217,7 +220,7 @@ def budget_needed(label: str, c: Curves, cfg) -> str:
     seeds' slope of success over their last 5 epochs (reports.stats.plateau_slope), or why no rate extrapolates."""
     from .stats import aggregate, plateau_slope
 
-    steps = float(np.nanmean(c.env_steps[:, -1]))
+    steps = _end_steps(c)
     per_epoch = steps / len(c.epochs)
     level = aggregate(final(c.raw, cfg.final_window), cfg)
     slope, lo, _ = plateau_slope(c, cfg)
@@ -275,7 +278,7 @@ def compare(ctx: Context, a: Side, b: Side, q: str, kind: str, threshold: float,
             continue
         ch = ctx.chance(c, s.task)
         if ch.known and not ch.above:
-            notes.append(f"{s.label} {'at' if ch.at else 'not shown above'} chance in {_steps(np.nanmean(c.env_steps[:, -1]))} "
+            notes.append(f"{s.label} {'at' if ch.at else 'not shown above'} chance in {_steps(_end_steps(c))} "
                          f"env steps (final − floor {_signed(ch.diff)} [{_signed(ch.lo)}, {_signed(ch.hi)}], paired)")
     qa, qb = per_seed(ca, cfg), per_seed(cb, cfg)
     if q == "values":
@@ -324,7 +327,7 @@ def at_floor(ctx: Context, s: Side, make: str, statement: str) -> Part:
     if s.curves is None:
         return Part(answer=Answer.NO_RUNS, notes=(f"no runs of {s.label}",), command=make, missing=(s.label,), **base)
     ch = ctx.chance(s.curves, s.task)
-    budget = f"{s.curves.n} seeds × {len(s.curves.epochs)} epochs, {_steps(np.nanmean(s.curves.env_steps[:, -1]))} env steps per seed"
+    budget = _budget(s.curves)
     if not ch.known:
         return Part(answer=Answer.UNSURE, notes=(f"chance floor: {ch.state}",), budget=budget, **base)
     answer = judge(ch.lo, ch.hi, AT_CHANCE_MARGIN, "within", s.curves.n, s.curves.n, ctx.cfg)
@@ -398,21 +401,18 @@ def table_claims(ctx: Context, g1: dict, g2: dict, demo_rates: dict | None = Non
     def side(g, task, algo, label=None):
         return Side(label or LABEL[algo], task, g[task].get(algo))
 
-    for task in TASKS:
-        T = TASK_LABEL[task]
+    for task, T in TASK_LABEL.items():
         st = f"{T}: ours ≈ DDPGfD in speed"
         out.append(Verdict(w1, T1_SAME, st, _speed_rule(cfg, _alike(cfg), {"push": "ours / DDPGfD 241 / 240 min = 1.00",
                                                                           "pick_and_place": "272 / 268 min = 1.01"}[task]),
                            [compare(ctx, side(g1, task, OURS), side(g1, task, "ddpgfd"), "speed", "within",
                                     math.log(SPEED_BAND), make1, st)]))
-    for task in TASKS:
-        T = TASK_LABEL[task]
+    for task, T in TASK_LABEL.items():
         st = f"{T}: ours faster than GAIL"
         out.append(Verdict(w1, T1_GAIL, st, _speed_rule(cfg, "ratio GAIL / ours > 1", {"push": "600 / 241 min = 2.5",
                                                                                        "pick_and_place": "630 / 272 min = 2.3"}[task]),
                            [compare(ctx, side(g1, task, "gail"), side(g1, task, OURS), "speed", "greater", 0.0, make1, st)]))
-    for task in TASKS:
-        T = TASK_LABEL[task]
+    for task, T in TASK_LABEL.items():
         st = f"{T}: GAIL below the demonstrations"
         gail = g1[task].get("gail")
         rate = rates.get((task, "high"), float("nan"))
@@ -421,8 +421,7 @@ def table_claims(ctx: Context, g1: dict, g2: dict, demo_rates: dict | None = Non
         paper = {"push": "0.996 − 0.86 = 0.14", "pick_and_place": "0.985 − 0.89 = 0.10"}[task]
         out.append(Verdict(w1, T1_GAIL_DEMOS, st, _final_rule(cfg, "the demo set's success rate − GAIL's > 0", paper),
                            [compare(ctx, demo, mine, "values", "greater", 0.0, make1, st)]))
-    for task in TASKS:
-        T = TASK_LABEL[task]
+    for task, T in TASK_LABEL.items():
         st = f"{T}: DDPG very poor"
         gap = {"push": "1.00 − 0.39 = 0.61", "pick_and_place": "1.00 − 0.10 = 0.90"}[task]
         floor = at_floor(ctx, side(g1, task, "ddpg"), make1, "DDPG at the chance floor")
@@ -444,8 +443,7 @@ def table_claims(ctx: Context, g1: dict, g2: dict, demo_rates: dict | None = Non
                                       f"epochs beyond its eval episodes' binomial variance, DDPGfD − ours > 0 ({FIGS})",
                        [compare(ctx, side(g2, "pick_and_place", "ddpgfd"), side(g2, "pick_and_place", OURS), "stability",
                                 "greater", 0.0, make2, st)]))
-    for task in TASKS:
-        T = TASK_LABEL[task]
+    for task, T in TASK_LABEL.items():
         st = f"{T}, low-quality demos: ours best of all methods"
         others = ("gail", "ddpg", "ddpg_her", "ddpgfd")
         out.append(Verdict(w2, T2_BEST, st, _final_rule(cfg, "ours − each other method > 0",
@@ -453,8 +451,7 @@ def table_claims(ctx: Context, g1: dict, g2: dict, demo_rates: dict | None = Non
                                                          "pick_and_place": "1.00 against at most 0.99"}[task]),
                            [compare(ctx, side(g2, task, OURS), side(g2, task, a), "final", "greater", 0.0, make2,
                                     f"ours above {LABEL[a]}") for a in others]))
-    for task in TASKS:
-        T = TASK_LABEL[task]
+    for task, T in TASK_LABEL.items():
         st = f"{T}: ours with low-quality demos ≈ with high-quality demos"
         hi_, lo_ = side(g1, task, OURS, "ours, high-quality demos"), side(g2, task, OURS, "ours, low-quality demos")
         out.append(Verdict(w2, T2_LOW, st, f"final success within ±{LEVEL_BAND:g} and speed {_alike(cfg)} "
