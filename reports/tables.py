@@ -7,6 +7,7 @@ from __future__ import annotations
 import html as _html
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -14,13 +15,11 @@ import pandas as pd
 from . import floor as floor_lib
 from . import paper
 from .paper import LABEL, MAKE_TARGET, TASK_LABEL, TASKS
-from .stats import (Curves, StatsConfig, aggregate, aggregate_name, best_smoothed, curves, difference, final, interval,
-                    per_seed, plateau_slope, seed_range, still_rising)
+from .stats import (Curves, StatsConfig, aggregate, aggregate_name, best_smoothed, curves, difference,
+                    difference_method, final, interval, per_seed, plateau_slope, seed_range, still_rising)
 
 def in_checkout() -> bool:
     """The folder the command runs in is a caher checkout (its Makefile has the reproduce targets)."""
-    from pathlib import Path
-
     mk = Path.cwd() / "Makefile"
     try:
         return mk.is_file() and "reproduce-table1:" in mk.read_text()
@@ -148,14 +147,11 @@ class Context:
 
 def floor_note(ctx: Context, groups: dict[str, dict], what: str) -> str:
     """One line saying where a table's floor comes from."""
-    srcs = {}
-    for task, g in groups.items():
-        for c in g.values():
-            srcs.setdefault(task, set()).add(ctx.chance(c, task).source)
     if ctx.floor is None:
         return ("Chance floor: none (no reports/results/chance_floor.csv): compute it with "
                 "`caher-report floor --from runs.csv`.")
     parts = []
+    srcs = {task: {ctx.chance(c, task).source for c in g.values()} for task, g in groups.items() if g}
     for task, s in srcs.items():
         how = ("the same eval episodes as the runs (same seeds and epochs)" if s == {"same"} else
                f"pooled over the floor table's {floor_lib.describe(ctx.floor, task)} (the runs' own episodes are not "
@@ -233,13 +229,11 @@ def summary(c: Curves, task: str, ctx: Context) -> dict:
     for k in ("best_raw", "final", "auc"):
         x = q[k].to_numpy(float)
         out[k], (out[f"{k}_min"], out[f"{k}_max"]) = aggregate(x, cfg), seed_range(x)
-    steps = q["steps_to"].to_numpy(float)
-    reached = np.isfinite(steps)
-    out.update({"reached": int(reached.sum()),
-                "steps_to": aggregate(steps, cfg) if reached.all() and not (ch.known and not ch.above) else np.nan,
-                "epochs_to": aggregate(q["epochs_to"], cfg) if reached.all() and not (ch.known and not ch.above) else np.nan,
-                "minutes_to": aggregate(q["minutes_to"], cfg) if reached.all() and not (ch.known and not ch.above) else np.nan,
-                "run_setup": setup(c), "chance": ch.state, "chance_diff": ch.diff, "chance_lo": ch.lo,
+    reached = np.isfinite(q["steps_to"].to_numpy(float))
+    timed = reached.all() and not (ch.known and not ch.above)  # every seed crossed; above chance, or unknown
+    out["reached"] = int(reached.sum())
+    out.update({k: aggregate(q[k], cfg) if timed else np.nan for k in ("steps_to", "epochs_to", "minutes_to")})
+    out.update({"run_setup": setup(c), "chance": ch.state, "chance_diff": ch.diff, "chance_lo": ch.lo,
                 "chance_hi": ch.hi, "floor_final": ch.floor_final, "floor_source": ch.source})
     return out
 
@@ -385,6 +379,8 @@ def method_table(df: pd.DataFrame, table: str, ctx: Context) -> tuple[Table, dic
     ns = [c.n for g in groups.values() for c in g.values()]
     agg = _agg_header(ns, cfg)
     th = f"{cfg.threshold:g}"
+    heads = [ema_header(cfg), f"best raw, {agg} (range)", f"final, {agg} (range)", SLOPE_HEADER, "vs chance floor",
+             f"env steps to {th}", f"minutes to {th}", "seeds × epochs", "paper: best, minutes"]
     num_rows, shown_rows = [], []
     for algo in algos:
         num = {"method": algo, "label": LABEL.get(algo, algo)}
@@ -404,22 +400,16 @@ def method_table(df: pd.DataFrame, table: str, ctx: Context) -> tuple[Table, dic
                          chance_cell(ch), steps, minutes, f"{s['seeds']} × {s['epochs']}"]
             else:
                 cells = ["–"] * 7 + ["no runs"]
-            heads = [f"{ema_header(cfg)}", f"best raw, {agg} (range)", f"final, {agg} (range)", SLOPE_HEADER,
-                     "vs chance floor", f"env steps to {th}", f"minutes to {th}", "seeds × epochs"]
+            cells.append(f"{_num(p[0])}, {_num(p[1], '{:.0f}')}")
             shown.update({f"{T}: {h}": v for h, v in zip(heads, cells)})
-            shown[f"{T}: paper: best, minutes"] = f"{_num(p[0])}, {_num(p[1], '{:.0f}')}"
         num_rows.append(num)
         shown_rows.append(shown)
     fnum, fshown = floor_row(groups, ctx, TASKS)
     num_rows.append(fnum)
     row = {"Method": fnum["label"]}
     for task in TASKS:
-        T, f = TASK_LABEL[task], fshown[task]
-        row.update({f"{T}: {ema_header(cfg)}": "–", f"{T}: best raw, {agg} (range)": f.get("best_raw", "–"),
-                    f"{T}: final, {agg} (range)": f.get("final", "–"), f"{T}: {SLOPE_HEADER}": "–",
-                    f"{T}: vs chance floor": "–",
-                    f"{T}: env steps to {th}": "–", f"{T}: minutes to {th}": "–", f"{T}: seeds × epochs": "–",
-                    f"{T}: paper: best, minutes": "–"})
+        cells = ["–", fshown[task].get("best_raw", "–"), fshown[task].get("final", "–")] + ["–"] * 6
+        row.update({f"{TASK_LABEL[task]}: {h}": v for h, v in zip(heads, cells)})
     shown_rows.append(row)
     what = {"table1": "Table 1 (best performance and learning time, high-quality demos; Figures 2-3)",
             "table2": "Table 2 (best performance and learning time, low-quality demos; Figures 4-5)"}[table]
@@ -552,8 +542,6 @@ def against_md(df: pd.DataFrame, ref: str, e: int, cfg, window: int = 1) -> str:
     """Every cell against the cell ``ref`` at epoch ``e`` (each seed's mean over the ``window`` epochs ending
     there): the difference of the aggregates with its ``cfg.ci`` interval (reports.stats.difference, the seeds
     independent) and what it decides: higher or lower where the interval excludes 0, else no decided difference."""
-    from .stats import difference, difference_method
-
     cells = dict(tuple(df.sort_values(["cell", "seed", "epoch"]).groupby("cell", sort=True)))
     if ref not in cells:
         raise ValueError(f"--against {ref}: no such cell among {len(cells)} ({', '.join(sorted(cells)[:4])}"
@@ -579,8 +567,6 @@ def epochs_table_md(df: pd.DataFrame, at: list[int], cfg, window: int = 1) -> st
     """Success at the given epochs, one row per cell: the aggregate over the cell's seeds (the mean below
     ``cfg.iqm_from`` seeds, the IQM from it up) and its ``cfg.ci`` interval (reports.stats.interval), of each
     seed's raw eval success averaged over the ``window`` epochs ending at the epoch; n = seeds that reached it."""
-    from .stats import interval
-
     head = "| cell | " + " | ".join(_epochs(e, window) for e in at) + " |"
     out = [head, "|---|" + "---|" * len(at)]
     for cell, rows in df.sort_values(["cell", "seed", "epoch"]).groupby("cell", sort=True):
