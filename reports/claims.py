@@ -401,26 +401,26 @@ def table_claims(ctx: Context, g1: dict, g2: dict, demo_rates: dict | None = Non
     def side(g, task, algo, label=None):
         return Side(label or LABEL[algo], task, g[task].get(algo))
 
+    def one(w, sentence, st, rule, a, b, q, kind="greater", threshold=0.0, make=make1):
+        """A claim of one comparison, ``st`` its statement and its part's."""
+        return Verdict(w, sentence, st, rule, [compare(ctx, a, b, q, kind, threshold, make, st)])
+
     for task, T in TASK_LABEL.items():
-        st = f"{T}: ours ≈ DDPGfD in speed"
-        out.append(Verdict(w1, T1_SAME, st, _speed_rule(cfg, _alike(cfg), {"push": "ours / DDPGfD 241 / 240 min = 1.00",
-                                                                          "pick_and_place": "272 / 268 min = 1.01"}[task]),
-                           [compare(ctx, side(g1, task, OURS), side(g1, task, "ddpgfd"), "speed", "within",
-                                    math.log(SPEED_BAND), make1, st)]))
+        paper = {"push": "ours / DDPGfD 241 / 240 min = 1.00", "pick_and_place": "272 / 268 min = 1.01"}[task]
+        out.append(one(w1, T1_SAME, f"{T}: ours ≈ DDPGfD in speed", _speed_rule(cfg, _alike(cfg), paper),
+                       side(g1, task, OURS), side(g1, task, "ddpgfd"), "speed", "within", math.log(SPEED_BAND)))
     for task, T in TASK_LABEL.items():
-        st = f"{T}: ours faster than GAIL"
-        out.append(Verdict(w1, T1_GAIL, st, _speed_rule(cfg, "ratio GAIL / ours > 1", {"push": "600 / 241 min = 2.5",
-                                                                                       "pick_and_place": "630 / 272 min = 2.3"}[task]),
-                           [compare(ctx, side(g1, task, "gail"), side(g1, task, OURS), "speed", "greater", 0.0, make1, st)]))
+        paper = {"push": "600 / 241 min = 2.5", "pick_and_place": "630 / 272 min = 2.3"}[task]
+        out.append(one(w1, T1_GAIL, f"{T}: ours faster than GAIL", _speed_rule(cfg, "ratio GAIL / ours > 1", paper),
+                       side(g1, task, "gail"), side(g1, task, OURS), "speed"))
     for task, T in TASK_LABEL.items():
-        st = f"{T}: GAIL below the demonstrations"
         gail = g1[task].get("gail")
         rate = rates.get((task, "high"), float("nan"))
         demo = Side(f"the demos ({rate:.3f})", task, gail, None if gail is None else np.full(gail.n, rate), policy=False)
         mine = Side("GAIL", task, gail, None if gail is None else final(gail.raw, cfg.final_window))
         paper = {"push": "0.996 − 0.86 = 0.14", "pick_and_place": "0.985 − 0.89 = 0.10"}[task]
-        out.append(Verdict(w1, T1_GAIL_DEMOS, st, _final_rule(cfg, "the demo set's success rate − GAIL's > 0", paper),
-                           [compare(ctx, demo, mine, "values", "greater", 0.0, make1, st)]))
+        out.append(one(w1, T1_GAIL_DEMOS, f"{T}: GAIL below the demonstrations",
+                       _final_rule(cfg, "the demo set's success rate − GAIL's > 0", paper), demo, mine, "values"))
     for task, T in TASK_LABEL.items():
         st = f"{T}: DDPG very poor"
         gap = {"push": "1.00 − 0.39 = 0.61", "pick_and_place": "1.00 − 0.10 = 0.90"}[task]
@@ -430,19 +430,17 @@ def table_claims(ctx: Context, g1: dict, g2: dict, demo_rates: dict | None = Non
         out.append(Verdict(w1, T1_DDPG, st, f"level: DDPG at the chance floor (paired final − floor inside "
                                             f"±{AT_CHANCE_MARGIN:g}), else final success, ours − DDPG > {DDPG_GAP} "
                                             f"(paper: {gap})", parts))
-    st = "DDPG+HER slower on pick-and-place than on push"
-    out.append(Verdict(w1, T1_HER, st, _speed_rule(cfg, "ratio pick-and-place / push > 1", "482 / 285 min = 1.7"),
-                       [compare(ctx, side(g1, "pick_and_place", "ddpg_her", "DDPG+HER pick-and-place"),
-                                side(g1, "push", "ddpg_her", "DDPG+HER push"), "speed", "greater", 0.0, make1, st)]))
-    st = "Pick-and-place, low-quality demos: DDPGfD below ours"
-    out.append(Verdict(w2, T2_FD, st, _final_rule(cfg, "ours − DDPGfD > 0", "best 1.00 − 0.87 = 0.13"),
-                       [compare(ctx, side(g2, "pick_and_place", OURS), side(g2, "pick_and_place", "ddpgfd"), "final",
-                                "greater", 0.0, make2, st)]))
-    st = "Pick-and-place, low-quality demos: DDPGfD less stable than ours"
-    out.append(Verdict(w2, T2_FD, st, f"stability: each seed's variance of success over its last {STABILITY_EPOCHS} "
-                                      f"epochs beyond its eval episodes' binomial variance, DDPGfD − ours > 0 ({FIGS})",
-                       [compare(ctx, side(g2, "pick_and_place", "ddpgfd"), side(g2, "pick_and_place", OURS), "stability",
-                                "greater", 0.0, make2, st)]))
+    out.append(one(w1, T1_HER, "DDPG+HER slower on pick-and-place than on push",
+                   _speed_rule(cfg, "ratio pick-and-place / push > 1", "482 / 285 min = 1.7"),
+                   side(g1, "pick_and_place", "ddpg_her", "DDPG+HER pick-and-place"),
+                   side(g1, "push", "ddpg_her", "DDPG+HER push"), "speed"))
+    ours2, fd2 = side(g2, "pick_and_place", OURS), side(g2, "pick_and_place", "ddpgfd")
+    out.append(one(w2, T2_FD, "Pick-and-place, low-quality demos: DDPGfD below ours",
+                   _final_rule(cfg, "ours − DDPGfD > 0", "best 1.00 − 0.87 = 0.13"), ours2, fd2, "final", make=make2))
+    out.append(one(w2, T2_FD, "Pick-and-place, low-quality demos: DDPGfD less stable than ours",
+                   f"stability: each seed's variance of success over its last {STABILITY_EPOCHS} epochs beyond its "
+                   f"eval episodes' binomial variance, DDPGfD − ours > 0 ({FIGS})", fd2, ours2, "stability",
+                   make=make2))
     for task, T in TASK_LABEL.items():
         st = f"{T}, low-quality demos: ours best of all methods"
         others = ("gail", "ddpg", "ddpg_her", "ddpgfd")
@@ -464,10 +462,6 @@ def table_claims(ctx: Context, g1: dict, g2: dict, demo_rates: dict | None = Non
 
 # ---- Figures 6-13 ------------------------------------------------------------------------------------------
 
-def _g(groups: dict, task: str, quality: str) -> dict:
-    return groups.get((task, quality), {})
-
-
 def _alike_parts(ctx, task, g, names, label, make) -> list[Part]:
     return [compare(ctx, Side(label(a), task, g.get(a)), Side(label(b), task, g.get(b)), "speed", "within",
                     math.log(SPEED_BAND), make, f"{label(a)} ≈ {label(b)}") for a, b in combinations(names, 2)]
@@ -481,19 +475,20 @@ def _slower(ctx, task, g, a, b, label, make) -> Part:
 def count_claims(ctx: Context, groups: dict) -> list[Verdict]:
     cfg, out, make = ctx.cfg, [], ctx.make("demos")
     label = lambda n: f"{n} demos"  # noqa: E731
+    slower = _speed_rule(cfg, "ratio 20 / 2000 > 1", FIGS)
     for task, fig in (("push", 6), ("pick_and_place", 7)):
-        g, T, w = _g(groups, task, "high"), TASK_LABEL[task], "Figures 6-7 (number of demos, high quality)"
+        g, T, w = groups.get((task, "high"), {}), TASK_LABEL[task], "Figures 6-7 (number of demos, high quality)"
         out.append(Verdict(w, COUNT_HIGH, f"{T} (Figure {fig}): 200, 2000 and 20000 demos alike in speed",
                            _speed_rule(cfg, f"every pair's {_alike(cfg)}", FIGS),
                            _alike_parts(ctx, task, g, (200, 2000, 20000), label, make)))
-        out.append(Verdict(w, COUNT_HIGH, f"{T} (Figure {fig}): 20 demos slower than 2000",
-                           _speed_rule(cfg, "ratio 20 / 2000 > 1", FIGS), [_slower(ctx, task, g, 20, 2000, label, make)]))
+        out.append(Verdict(w, COUNT_HIGH, f"{T} (Figure {fig}): 20 demos slower than 2000", slower,
+                           [_slower(ctx, task, g, 20, 2000, label, make)]))
     for task, fig in (("push", 8), ("pick_and_place", 9)):
-        g, T, w = _g(groups, task, "low"), TASK_LABEL[task], "Figures 8-9 (number of demos, low quality)"
+        g, T, w = groups.get((task, "low"), {}), TASK_LABEL[task], "Figures 8-9 (number of demos, low quality)"
         out.append(Verdict(w, COUNT_LOW, f"{T} (Figure {fig}): 2000 and 20000 demos alike in speed",
                            _speed_rule(cfg, _alike(cfg), FIGS), _alike_parts(ctx, task, g, (2000, 20000), label, make)))
-        out.append(Verdict(w, COUNT_LOW, f"{T} (Figure {fig}): 20 demos slower than 2000",
-                           _speed_rule(cfg, "ratio 20 / 2000 > 1", FIGS), [_slower(ctx, task, g, 20, 2000, label, make)]))
+        out.append(Verdict(w, COUNT_LOW, f"{T} (Figure {fig}): 20 demos slower than 2000", slower,
+                           [_slower(ctx, task, g, 20, 2000, label, make)]))
         out.append(Verdict(w, COUNT_LOW, f"{T} (Figure {fig}): 200 demos between 20 and 2000 in speed",
                            _speed_rule(cfg, "ratios 200 / 2000 > 1 and 20 / 200 > 1", FIGS),
                            [_slower(ctx, task, g, 200, 2000, label, make), _slower(ctx, task, g, 20, 200, label, make)]))
@@ -504,21 +499,19 @@ def ratio_claims(ctx: Context, groups: dict) -> list[Verdict]:
     cfg, out, make = ctx.cfg, [], ctx.make("ratio")
     label = lambda r: f"{r}"  # noqa: E731
     middle = ("3:1", "1:1", "1:3", "1:7")
+    pairs = _speed_rule(cfg, f"every pair's {_alike(cfg)}", FIGS)
     for task, fig in (("push", 10), ("pick_and_place", 11)):
-        g, T, w = _g(groups, task, "high"), TASK_LABEL[task], "Figures 10-11 (demo:agent ratio, high quality)"
-        out.append(Verdict(w, RATIO_HIGH, f"{T} (Figure {fig}): ratios 3:1 … 1:7 alike in speed",
-                           _speed_rule(cfg, f"every pair's {_alike(cfg)}", FIGS),
+        g, T, w = groups.get((task, "high"), {}), TASK_LABEL[task], "Figures 10-11 (demo:agent ratio, high quality)"
+        out.append(Verdict(w, RATIO_HIGH, f"{T} (Figure {fig}): ratios 3:1 … 1:7 alike in speed", pairs,
                            _alike_parts(ctx, task, g, middle, label, make)))
         out.append(Verdict(w, RATIO_HIGH, f"{T} (Figure {fig}): 7:1 slower than 1:1",
                            _speed_rule(cfg, "ratio 7:1 / 1:1 > 1", FIGS), [_slower(ctx, task, g, "7:1", "1:1", label, make)]))
     w = "Figures 12-13 (demo:agent ratio, low quality)"
-    g = _g(groups, "push", "low")
-    out.append(Verdict(w, RATIO_LOW, "Push (Figure 12): every ratio alike in speed, 7:1 … 1:7",
-                       _speed_rule(cfg, f"every pair's {_alike(cfg)}", FIGS),
+    g = groups.get(("push", "low"), {})
+    out.append(Verdict(w, RATIO_LOW, "Push (Figure 12): every ratio alike in speed, 7:1 … 1:7", pairs,
                        _alike_parts(ctx, "push", g, ("7:1",) + middle, label, make)))
-    g = _g(groups, "pick_and_place", "low")
-    out.append(Verdict(w, RATIO_LOW, "Pick-and-place (Figure 13): ratios 3:1 … 1:7 alike in speed",
-                       _speed_rule(cfg, f"every pair's {_alike(cfg)}", FIGS),
+    g = groups.get(("pick_and_place", "low"), {})
+    out.append(Verdict(w, RATIO_LOW, "Pick-and-place (Figure 13): ratios 3:1 … 1:7 alike in speed", pairs,
                        _alike_parts(ctx, "pick_and_place", g, middle, label, make)))
     out.append(Verdict(w, RATIO_LOW, "Pick-and-place (Figure 13): 7:1 the slowest",
                        _speed_rule(cfg, "ratio 7:1 / r > 1 for every other r", FIGS),
@@ -536,7 +529,7 @@ def lambda_claims(ctx: Context, lam: dict, traj: pd.DataFrame | None, traj_missi
     """``lam``: grid_table's λ groups ({"success": ..., "jitter": ...}); ``traj``: trajectories.per_run's table or
     None, then ``traj_missing`` says how to make it."""
     cfg, make, task = ctx.cfg, ctx.make("lambda"), "pick_and_place"
-    succ, jit = _g(lam["success"], task, "high"), _g(lam["jitter"], task, "high")
+    succ, jit = lam["success"].get((task, "high"), {}), lam["jitter"].get((task, "high"), {})
     lams = sorted(set(succ) | {"0", "1", "5", "10"}, key=float)
     w = "Figures 14-15 (action loss λ, pick-and-place)"
 
