@@ -88,11 +88,8 @@ def budgets(rows: pd.DataFrame) -> dict[str, tuple[float, ...]]:
 
 def budget_diff(a: dict, b: dict) -> list[str]:
     """The budget keys whose values differ, as 'eval episodes 20 vs 50' (keys a side does not record are left out)."""
-    out = []
-    for col, name in BUDGET.items():
-        if a.get(col) and b.get(col) and a[col] != b[col]:
-            out.append(f"{name} {_vals(a[col])} vs {_vals(b[col])}")
-    return out
+    return [f"{name} {_vals(a[col])} vs {_vals(b[col])}" for col, name in BUDGET.items()
+            if a.get(col) and b.get(col) and a[col] != b[col]]
 
 
 def _vals(v: tuple) -> str:
@@ -224,11 +221,9 @@ def compare_frames(mine: pd.DataFrame, committed: pd.DataFrame, cfg: StatsConfig
     cfg = cfg or StatsConfig()
     ctx = Context(cfg, "PROFILE", floor)
     mine_cells, comm_cells = set(mine["cell"]), set(committed["cell"])
-    cells = []
-    for key in sorted(mine_cells & comm_cells):
-        c = compare_cell(ctx, key, mine[mine["cell"] == key], committed[committed["cell"] == key])
-        if c is not None:
-            cells.append(c)
+    cells = [compare_cell(ctx, key, mine[mine["cell"] == key], committed[committed["cell"] == key])
+             for key in sorted(mine_cells & comm_cells)]
+    cells = [c for c in cells if c is not None]
     return Comparison(cells, sorted(mine_cells - comm_cells), len(comm_cells - mine_cells),
                       [str(s) for s in mine_sources], [str(s) for s in committed_sources], cfg)
 

@@ -23,11 +23,9 @@ plt.rcParams.update({"figure.dpi": 110, "savefig.dpi": 150, "axes.grid": True, "
 
 def save(fig, path: Path, formats=("png", "pdf")) -> list[Path]:
     """One figure in each of ``formats``."""
-    out = []
-    for ext in formats:
-        p = path.with_suffix(f".{ext}")
+    out = [path.with_suffix(f".{ext}") for ext in formats]
+    for p in out:
         fig.savefig(p, bbox_inches="tight")
-        out.append(p)
     plt.close(fig)
     return out
 
