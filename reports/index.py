@@ -70,8 +70,7 @@ def write(report: Report) -> tuple[Path, Path]:
         h.append(f"<p class='top'><b>{code_html(n)}</b></p>")
     notes = [n for n in report.notes if not n.startswith("These runs learn nothing")]
     md += [intro, ""]
-    h.append("<p>Reproduces the figures and tables of <i>Efficient hindsight reinforcement learning using "
-             "demonstrations for robotic tasks with sparse rewards</i> from the runs of one profile.</p>")
+    h.append("<p>" + re.sub(r"\*([^*]+)\*", r"<i>\1</i>", intro) + "</p>")
     if report.bottom:
         md += ["## Bottom line", ""] + [f"- {b}" for b in report.bottom] + [""]
         h.append("<h2>Bottom line</h2><ul class='bottom'>" + "".join(f"<li>{code_html(b)}</li>" for b in report.bottom)

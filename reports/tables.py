@@ -71,12 +71,8 @@ GRID = {  # experiment -> (tidy column grouped by, sort key, legend label, table
 def grouped(rows: pd.DataFrame, by: str, cfg: StatsConfig, key=None, value: str = "success") -> dict:
     """{group value: Curves} for the rows' groups, in ``key`` order (algos in the paper's order)."""
     vals = algo_order(rows[by].unique()) if by == "algo" else sorted(rows[by].unique(), key=key)
-    out = {}
-    for v in vals:
-        c = curves(rows[rows[by] == v], cfg, value)
-        if c is not None:
-            out[v] = c
-    return out
+    cs = {v: curves(rows[rows[by] == v], cfg, value) for v in vals}
+    return {v: c for v, c in cs.items() if c is not None}
 
 
 # ---- the chance floor ----------------------------------------------------------------------------------------
