@@ -261,7 +261,8 @@ def bottom_line(verdicts, tables_: dict, df: pd.DataFrame, prov: dict) -> list[s
 
     out = []
     if verdicts:
-        order = (Answer.YES, Answer.NO, Answer.UNSURE, Answer.NOT_REACHED, Answer.TOO_FEW, Answer.NO_RUNS, Answer.NO_TABLE)
+        order = (Answer.YES, Answer.NO, Answer.UNSURE, Answer.NOT_REACHED, Answer.TOO_FEW, Answer.NO_RUNS,
+                 Answer.NO_TABLE)
         counts = {a: sum(v.answer is a for v in verdicts) for a in order}
         shown = ", ".join(f"{n} {'not reached in this budget' if a is Answer.NOT_REACHED else a.value}"
                           for a, n in counts.items() if n or a in (Answer.YES, Answer.NO, Answer.UNSURE))

@@ -138,8 +138,9 @@ def log_report(uri: str, profile: str, out: Path) -> str:
 
 def _build(args) -> None:
     from . import trajectories as traj_lib
-    from .build import build, lies_in, shown_path
+    from .build import build, lies_in, shown_path, shown_uri
     from .index import write
+    from .tables import grid_rows
 
     cfg = StatsConfig(beta=args.beta, ema=args.ema, threshold=args.threshold, final_window=args.final_window)
     formats = tuple(x.strip() for x in args.formats.split(",") if x.strip())
@@ -181,9 +182,6 @@ def _build(args) -> None:
             raise ReportError("build needs --profile (or --from CSV)")
         profile, uri = args.profile, _uri(args)
         df, info = gather(profile, uri)
-        from .build import shown_uri
-        from .tables import grid_rows
-
         info.update(profile=profile, source=f"MLflow {shown_uri(uri)}, experiment {experiment_name(profile)}",
                     from_store=True)
         out = Path(args.out or f"reports/out/{profile}")
@@ -282,9 +280,8 @@ def _floor(args) -> None:
         print(f"{path}: already holds every (task, eval episodes, seed, epoch) asked for")
         return
     new = floor.compute(todo)
-    table = floor.merge(old, new)
     path.parent.mkdir(parents=True, exist_ok=True)
-    table.to_csv(path, index=False)
+    floor.merge(old, new).to_csv(path, index=False)
     print(f"{len(new)} (task, eval episodes, seed, epoch) keys, {int(new['episodes'].sum())} zero-action episodes "
           f"-> {path}")
 

@@ -10,6 +10,7 @@ Nothing here imports mujoco, gymnasium or torch at module level: the index reads
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import gc
 import json
@@ -109,10 +110,8 @@ def run_info(run_dir: Path) -> dict:
                    profile=str((cfg.get("sweep") or {}).get("profile") or ""))
     status = run_dir / STATUS_FILE
     if status.is_file():
-        try:
+        with contextlib.suppress(ValueError, KeyError, TypeError):
             out["epoch"] = int(json.loads(status.read_text())["epoch"]) or out["epoch"]
-        except (ValueError, KeyError, TypeError):
-            pass
     return out
 
 
