@@ -16,7 +16,8 @@ from . import floor as floor_lib
 from . import paper
 from .paper import LABEL, MAKE_TARGET, TASK_LABEL, TASKS
 from .stats import (Curves, StatsConfig, aggregate, aggregate_name, best_smoothed, curves, difference,
-                    difference_method, final, interval, per_seed, plateau_slope, seed_range, still_rising)
+                    difference_method, final, interval, per_seed, plateau_slope, read_log_ratio, seed_range,
+                    still_rising)
 
 def in_checkout() -> bool:
     """The folder the command runs in is a caher checkout (its Makefile has the reproduce targets)."""
@@ -535,9 +536,10 @@ def window_means(rows: pd.DataFrame, e: int, window: int) -> pd.Series:
 
 
 def against_md(df: pd.DataFrame, ref: str, e: int, cfg, window: int = 1) -> str:
-    """Every cell against the cell ``ref`` at epoch ``e`` (each seed's mean over the ``window`` epochs ending
-    there): the difference of the aggregates with its ``cfg.ci`` interval (reports.stats.difference, the seeds
-    independent) and what it decides: higher or lower where the interval excludes 0, else no decided difference."""
+    """Every cell of ``ref``'s task against the cell ``ref`` at epoch ``e`` (each seed's mean over the ``window``
+    epochs ending there): the difference of the aggregates with its ``cfg.ci`` interval (reports.stats.difference,
+    the seeds independent) and what it decides: higher or lower where the interval excludes 0, else no decided
+    difference; with env steps in the rows, also :func:`speed_against_md`."""
     cells = dict(tuple(df.sort_values(["cell", "seed", "epoch"]).groupby("cell", sort=True)))
     if ref not in cells:
         raise ValueError(f"--against {ref}: no such cell among {len(cells)} ({', '.join(sorted(cells)[:4])}"
@@ -545,8 +547,9 @@ def against_md(df: pd.DataFrame, ref: str, e: int, cfg, window: int = 1) -> str:
     y = window_means(cells[ref], e, window).to_numpy(float)
     out = [f"against `{ref}`, {_epochs(e, window)}:", "",
            "| cell | difference [95 % interval] | seeds | method | decides |", "|---|---|---|---|---|"]
+    task = cells[ref]["task"].iloc[0] if "task" in df else None
     for cell, rows in cells.items():
-        if cell == ref:
+        if cell == ref or (task is not None and rows["task"].iloc[0] != task):  # a setting is screened on one task
             continue
         x = window_means(rows, e, window).to_numpy(float)
         if len(x) < 2 or len(y) < 2:
@@ -556,7 +559,34 @@ def against_md(df: pd.DataFrame, ref: str, e: int, cfg, window: int = 1) -> str:
         says = "higher" if lo > 0 else "lower" if hi < 0 else "no decided difference"
         out.append(f"| `{cell}` | {p:+.3f} [{lo:+.3f}, {hi:+.3f}] | {len(x)} vs {len(y)} | "
                    f"{difference_method(len(x), len(y), cfg)} | {says} |")
+    if "env_steps" in df.columns:  # a store's or a tidy CSV's rows: the speed rule too
+        out += ["", *speed_against_md(cells, ref, e, cfg)]
     return "\n".join(out)
+
+
+def speed_against_md(cells: dict[str, pd.DataFrame], ref: str, e: int, cfg) -> list[str]:
+    """Every cell of ``ref``'s task against ``ref`` in env steps to ``cfg.threshold`` over epochs 1..``e``, as the
+    speed claims read it: the ratio of the aggregates with its interval widened by the reading span
+    (reports.stats.read_log_ratio; a seed short of the threshold crosses, if ever, after its last reading), slower
+    or faster where the interval excludes 1."""
+    def seeds(rows):
+        c = curves(rows[rows["epoch"] <= e], cfg)
+        return per_seed(c, cfg) if c is not None else None
+
+    task = cells[ref]["task"].iloc[0]
+    b = seeds(cells[ref])
+    out = [f"env steps to success {cfg.threshold:g} over epochs 1-{e}, each {task} cell against `{ref}`:", "",
+           "| cell | ratio [95 % interval] | seeds short of it | decides |", "|---|---|---|---|"]
+    for cell, rows in cells.items():
+        a = seeds(rows) if cell != ref and rows["task"].iloc[0] == task else None
+        if a is None or b is None:
+            continue
+        p, lo, hi = read_log_ratio(a["steps_to"], a["steps_before"], b["steps_to"], b["steps_before"], cfg)
+        says = "slower" if lo > 0 else "faster" if hi < 0 else "no decided ratio"
+        short = f"{int(a['steps_to'].isna().sum())} of {len(a)} vs {int(b['steps_to'].isna().sum())} of {len(b)}"
+        point = f"{np.exp(p):.2f}" if np.isfinite(p) else "-"  # no point where seeds never crossed (untrimmed)
+        out.append(f"| `{cell}` | {point} [{np.exp(lo):.2f}, {np.exp(hi):.2f}] | {short} | {says} |")
+    return out
 
 
 def epochs_table_md(df: pd.DataFrame, at: list[int], cfg, window: int = 1) -> str:

@@ -614,6 +614,26 @@ def test_epochs_table_gives_each_cells_success_at_the_epochs_with_a_t_interval_o
 
 
 @pytest.mark.fast
+def test_curves_against_a_cell_reads_env_steps_to_the_threshold_as_the_speed_claims_do():
+    """With env steps in the rows, --against also gives each cell's env steps to 0.5 over ref's, by
+    reports.stats.read_log_ratio: slower only where the interval, widened by the reading span, excludes 1."""
+    from reports.stats import StatsConfig, read_log_ratio
+
+    first = {"ref": [2, 2, 3, 2, 3], "late": [6, 7, 6, 7, 6], "alike": [2, 3, 2, 3, 2], "never": [99] * 5}
+    rows = pd.DataFrame([{"cell": c, "algo": c, "task": "push", "seed": s, "epoch": e, "env_steps": 5000 * e,
+                          "wall_time_s": 60.0 * e, "eval_episodes": 20, "success": 0.8 if e >= k else 0.1}
+                         for c, ks in first.items() for s, k in enumerate(ks) for e in range(1, 9)])
+    md = tables.against_md(rows, "ref", 8, StatsConfig(), window=3).splitlines()
+    at = md.index(next(x for x in md if x.startswith("env steps to success 0.5 over epochs 1-8")))
+    speed = {x.split("`")[1]: x for x in md[at + 4:]}
+    steps = {c: np.array(k, float) * 5000 for c, k in first.items()}
+    p, lo, hi = read_log_ratio(steps["late"], steps["late"] - 5000, steps["ref"], steps["ref"] - 5000, StatsConfig())
+    assert speed["late"] == f"| `late` | {np.exp(p):.2f} [{np.exp(lo):.2f}, {np.exp(hi):.2f}] | 0 of 5 vs 0 of 5 | slower |"
+    assert speed["alike"].endswith("| no decided ratio |")  # one epoch apart at most: the span keeps 1 inside
+    assert speed["never"].startswith("| `never` | - [") and speed["never"].endswith("| 5 of 5 vs 0 of 5 | slower |")
+
+
+@pytest.mark.fast
 def test_curves_against_a_cell_gives_each_difference_its_interval_and_what_it_decides(tmp_path, capsys):
     """caher-report curves --at E --window W --against CELL: each seed's mean over the window, every other cell
     minus CELL by reports.stats.difference, and higher / lower only where the interval excludes 0."""
@@ -629,6 +649,8 @@ def test_curves_against_a_cell_gives_each_difference_its_interval_and_what_it_de
         p, lo, hi = difference(np.array(finals[cell]), np.array(finals["ref"]), StatsConfig())
         assert line == f"| `{cell}` | {p:+.3f} [{lo:+.3f}, {hi:+.3f}] | 5 vs 5 | Yuen's trimmed t | {says} |"
     assert difference(np.array(finals["up"]), np.array(finals["ref"]), StatsConfig())[1] > 0.25
+    other_task = rows[rows["cell"] == "up"].assign(cell="elsewhere", task="pick_and_place")
+    assert "`elsewhere`" not in tables.against_md(pd.concat([rows, other_task]), "ref", 3, StatsConfig(), window=3)
     csv = tmp_path / "runs.csv"
     rows.assign(status="FINISHED", run_id=rows["cell"] + "-" + rows["seed"].astype(str)).to_csv(csv, index=False)
     assert main(["curves", "--from", str(csv), "--at", "3", "--against", "nope"]) != 0
