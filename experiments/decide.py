@@ -319,6 +319,10 @@ def run(argv: list[str]) -> dict:
     states = read_state(state_path, max_n, alpha)
     while True:
         df, per_run = load(committed)
+        if algos - set(df["algo"]):  # a misspelt method would hold back every claim in silence
+            bad = sorted(algos - set(df["algo"]))[0]
+            raise DecideError(f"algos={o['algos']}: {bad} runs in no cell of {committed}"
+                              f"{options.did_you_mean(bad, sorted(set(df['algo'])))}")
         read = look(df, per_run, states, max_n, alpha)
         states = {k: s for k, (_, s) in read.items()}
         if not dry_run:

@@ -74,7 +74,8 @@ def test_a_dry_run_writes_no_state_and_bad_input_is_one_line(committed, capsys):
     decide.run([f"committed={committed}", "max_seeds=20", "budget_h=1", "dry_run=true", "jobs=1"])
     assert not (committed / decide.STATE_FILE).exists()
     for argv, word in ((["max_seeds=20"], "committed="), ([f"committed={committed}", "max_seed=3"], "did you mean max_seeds"),
-                       ([f"committed={committed}", "budget_h=lots"], "budget_h")):
+                       ([f"committed={committed}", "budget_h=lots"], "budget_h"),
+                       ([f"committed={committed}", "algos=td3_cahr", "dry_run=true"], "did you mean td3_caher")):
         with pytest.raises(decide.DecideError, match=word):
             decide.run(argv)
     state = committed / "s.json"
