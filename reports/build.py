@@ -132,6 +132,7 @@ def provenance(df: pd.DataFrame, info: dict, ctx: tables.Context, floor_path: Pa
         "runs' git commits": ", ".join(f"{c[:10] or 'unknown'} ({n} runs)" for c, n in commits.items()),
         "runs with a dirty tree": int((runs["dirty"] == "true").sum()),
         "runs' CPU": runs_cpu(df, info.get("from_store", False)),
+        **({"runs at plateau": info["plateau"]} if info.get("plateau") else {}),
         "chance floor": floor_line,
         "report's git commit": f"{commit[:10]}{' (dirty)' if dirty else ''}",
         "date": _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
@@ -160,15 +161,16 @@ def lies_in(path: Path, out: Path) -> bool:
 
 def build(df: pd.DataFrame, info: dict, out: Path, cfg: StatsConfig, trajectories: pd.DataFrame | None = None,
           floor_path: Path | None = None, formats=("png", "pdf"), write_runs: bool = True,
-          sources: list[Path] | None = None) -> Report:
+          sources: list[Path] | None = None, plateau: pd.DataFrame | None = None) -> Report:
     """Write the tidy CSV, the tables (.md, .csv), the claims and Figures 2-15 under ``out``. ``trajectories``:
     the λ grid's trajectory table (reports.trajectories), or None where there is none; ``info["traj_missing"]``
     then says how to make it. ``write_runs`` false: the tidy CSV is not written; ``sources``, the CSVs it was read
-    from, stand for it in the index."""
+    from, stand for it in the index. ``plateau``: the tidy rows of Tables 1-2's methods run to their plateau (the
+    plateau profile), shown as a column of their own beside the budgeted runs', or None."""
     out.mkdir(parents=True, exist_ok=True)
     profile = info.get("profile", "PROFILE")
     floor_path = Path(floor_path) if floor_path is not None else floor_lib.DEFAULT_PATH
-    ctx = tables.Context(cfg, profile, floor_lib.read(floor_path))
+    ctx = tables.Context(cfg, profile, floor_lib.read(floor_path), plateau)
     entries, notes = [], []
     top = smoke_note(df, profile)
     if top:

@@ -53,6 +53,9 @@ def parser() -> argparse.ArgumentParser:
     b.add_argument("--trajectories", help="trajectory table for Figures 14-15 (default: trajectories.csv.gz beside "
                                           "each --from CSV; from a store: extracted from its artifacts)")
     b.add_argument("--formats", default="png,pdf", help="figure file formats (default %(default)s)")
+    b.add_argument("--plateau", metavar="CSV", nargs="+",
+                   help="tidy CSVs or folders of Tables 1-2's methods run to their plateau (caher-sweep table1,table2 "
+                        "profile=plateau): a column of their best EMA beside the budgeted runs' in Tables 1-2")
     e = sub.add_parser("export", parents=[store], help="write the tidy per-(run, epoch) table as CSV")
     e.add_argument("-o", "--output", required=True, help="CSV path")
     e.add_argument("--unfinished", action="store_true",
@@ -191,8 +194,13 @@ def _build(args) -> None:
             info["traj_missing"] = f"make sweep-lambda PROFILE={profile}"  # the trainer logs eval/epoch_NNNN.npz
         write_runs = True
     info["traj_source"] = traj_source
+    plateau = None
+    if args.plateau:
+        plateau = read_union(csv_files(args.plateau), finished=True)[0]
+        info["plateau"] = f"{plateau['run_id'].nunique()} finished runs, CSV " + ", ".join(
+            shown_path(p) for p in csv_files(args.plateau))
     report = build(df, info, out, cfg, trajectories=traj, floor_path=args.floor, formats=formats, write_runs=write_runs,
-                   sources=paths if args.from_csv else None)
+                   sources=paths if args.from_csv else None, plateau=plateau)
     html, _ = write(report)
     built = [e for e in report.entries if not e.missing]
     print(f"{len(built)} of {len(report.entries)} figures and tables built from {report.provenance['finished runs']} "

@@ -37,13 +37,24 @@ def _time(r, t) -> str:
     return f"{_steps(r[f'{t}.steps_to'])} ({_num(r[f'{t}.minutes_to'], '{:.1f}')} min, {r[f'{t}.run_setup']})"
 
 
+def plateau_cell(r, t) -> str:
+    """A method's best EMA at its plateau and how far it lies under the paper's 1.00."""
+    x = r.get(f"{t}.plateau_best_ema")
+    if x is None or pd.isna(x):
+        return "–"
+    rising = ", still rising" if str(r.get(f"{t}.plateau_still_rising")) == "True" else ""
+    return f"{_num(x)} ({_num(1 - x)} under 1.00, {int(r[f'{t}.plateau_seeds'])} × {int(r[f'{t}.plateau_epochs'])}{rising})"
+
+
 def compact_table(table_csv: Path) -> str:
     """Table 1 (or 2) in a width the front page can hold: per task, best EMA (paper), best raw and final success
-    (aggregate over seeds, range), env steps to the threshold (minutes per seed and how the runs ran)."""
+    (aggregate over seeds, range), env steps to the threshold (minutes per seed and how the runs ran), and, where
+    the table has runs to the plateau, their best EMA and its distance to the paper's 1.00."""
     df = pd.read_csv(table_csv)
-    head = "| method | " + " | ".join(f"{n}: best EMA (paper) | {n}: best raw | {n}: final | {n}: env steps to threshold"
-                                     for _, n in TASKS) + " |"
-    lines = [head, "|---" * (1 + 4 * len(TASKS)) + "|"]
+    at = any(f"{t}.plateau_best_ema" in df and df[f"{t}.plateau_best_ema"].notna().any() for t, _ in TASKS)
+    cols = ["best EMA (paper)", "best raw", "final", "env steps to threshold"] + (["best EMA at plateau"] if at else [])
+    head = "| method | " + " | ".join(f"{n}: {c}" for _, n in TASKS for c in cols) + " |"
+    lines = [head, "|---" * (1 + len(cols) * len(TASKS)) + "|"]
     for _, r in df.iterrows():
         cells = [r["label"]]
         for t, _ in TASKS:
@@ -52,6 +63,8 @@ def compact_table(table_csv: Path) -> str:
             floor = r["method"] == "floor"
             cells += ["–" if floor else f"{_num(r.get(f'{t}.best_ema'))} ({_num(r.get(f'{t}.paper_best'))})",
                       rng("best_raw"), rng("final"), "–" if floor else _time(r, t)]
+            if at:
+                cells.append("–" if floor else plateau_cell(r, t))
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
@@ -108,8 +121,8 @@ def section(results: Path) -> str:
              f"figure with `caher-report build --from {results}`)."]
     prov = results / "index.md"
     if prov.is_file():
-        keep = ("- seeds", "- epochs", "- finished runs", "- runs' git commits", "- runs' CPU", "- chance floor",
-                "- total compute", "- date")
+        keep = ("- seeds", "- epochs", "- finished runs", "- runs' git commits", "- runs' CPU", "- runs at plateau",
+                "- chance floor", "- total compute", "- date")
         lines = [line for line in prov.read_text().splitlines() if line.startswith(keep)]
         spent = training_time(results)  # per grid, so it stands for the index's one total
         lines = [x for x in lines if not (spent and x.startswith("- total compute"))]
@@ -125,7 +138,10 @@ def section(results: Path) -> str:
                      f"below 5 seeds, IQM from 5; range over seeds in parentheses); best EMA: the paper's \"best "
                      f"performance\" (bias-corrected eq. 20), the paper's value in parentheses; env steps to the success "
                      f"threshold, with minutes per seed and how the runs ran (alone, or one of K stacked). The last row "
-                     f"is the chance floor: a policy that does nothing, on the same evaluation episodes.\n\n"
+                     f"is the chance floor: a policy that does nothing, on the same evaluation episodes."
+                     + (" Best EMA at plateau: the same over the plateau profile's runs of the method (30 epochs on "
+                        "Push, 40 on PickAndPlace), how far it lies under the paper's 1.00, and the runs' seeds × "
+                        "epochs." if t.filter(like="plateau_best_ema").notna().any().any() else "") + "\n\n"
                      + compact_table(table))
     if (results / "claims.csv").is_file():
         parts.append("The paper's claims (the report's section \"The paper's claims\" has each with the paper's sentence "

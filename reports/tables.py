@@ -116,6 +116,7 @@ class Context:
     cfg: StatsConfig
     profile: str = "PROFILE"
     floor: pd.DataFrame | None = None
+    plateau: pd.DataFrame | None = None  # tidy rows of Tables 1-2's methods run to their plateau (profile plateau)
 
     def make(self, experiment: str) -> str:
         """The command that makes an experiment's runs: the make target in a checkout (a Makefile that has it in
@@ -309,6 +310,7 @@ def _agg_header(ns, cfg: StatsConfig) -> str:
 
 
 SLOPE_HEADER = "slope of success per epoch, last 5 epochs [95 % interval]"
+PLATEAU_HEADER = "best EMA at plateau (seeds × epochs; slope, last 5 epochs)"
 
 
 def slope_cell(s: dict) -> str:
@@ -323,6 +325,28 @@ def slope_cell(s: dict) -> str:
 def ema_cell(s: dict) -> str:
     """The best of the seed-mean smoothed curve, marked where that curve peaks at its last epoch."""
     return _num(s["best_ema"]) + (" (still rising)" if s.get("best_ema_still_rising") else "")
+
+
+def plateau_cells(c: Curves | None, cfg: StatsConfig) -> tuple[dict, str]:
+    """The numbers and the cell of one method's runs to its plateau: best EMA, seeds × epochs and the slope over
+    the last 5 epochs (at plateau where its interval holds 0)."""
+    if c is None:
+        return {}, "–"
+    num = {"plateau_best_ema": best_smoothed(c), "plateau_still_rising": still_rising(c), "plateau_seeds": c.n,
+           "plateau_epochs": int(c.epochs[-1])}
+    num["plateau_slope_last5"], num["plateau_slope_last5_lo"], num["plateau_slope_last5_hi"] = plateau_slope(c, cfg)
+    slope = slope_cell({k[len("plateau_"):]: v for k, v in num.items()})
+    rising = ", still rising" if num["plateau_still_rising"] else ""
+    return num, f"{_num(num['plateau_best_ema'])} ({c.n} × {num['plateau_epochs']}{rising}; slope {slope})"
+
+
+def plateau_note(ctx: "Context") -> str:
+    p = ctx.plateau
+    epochs = p.groupby("task")["epoch"].max()
+    runs = ", ".join(f"{int(epochs[t])} epochs on {TASK_LABEL[t]}" for t in TASKS if t in epochs)
+    return (f"best EMA at plateau: the same best EMA over the method's runs of the plateau profile "
+            f"({p['run_id'].nunique()} runs, {runs}), with their slope of success over the last 5 epochs: at plateau "
+            f"where its interval holds 0. The other columns are the {ctx.profile} profile's budgeted runs.")
 
 
 def ema_header(cfg: StatsConfig) -> str:
@@ -378,6 +402,10 @@ def method_table(df: pd.DataFrame, table: str, ctx: Context) -> tuple[Table, dic
     th = f"{cfg.threshold:g}"
     heads = [ema_header(cfg), f"best raw, {agg} (range)", f"final, {agg} (range)", SLOPE_HEADER, "vs chance floor",
              f"env steps to {th}", f"minutes to {th}", "seeds × epochs", "paper: best, minutes"]
+    plateau = None
+    if ctx.plateau is not None:
+        plateau = {t: grouped(method_rows(ctx.plateau, table, t), "algo", cfg) for t in TASKS}
+        heads.insert(-1, PLATEAU_HEADER)
     num_rows, shown_rows = [], []
     for algo in algos:
         num = {"method": algo, "label": LABEL.get(algo, algo)}
@@ -397,6 +425,10 @@ def method_table(df: pd.DataFrame, table: str, ctx: Context) -> tuple[Table, dic
                          chance_cell(ch), steps, minutes, f"{s['seeds']} × {s['epochs']}"]
             else:
                 cells = ["–"] * 7 + ["no runs"]
+            if plateau is not None:
+                pnum, pcell = plateau_cells(plateau[task].get(algo), cfg)
+                num.update({f"{task}.{k}": v for k, v in pnum.items()})
+                cells.append(pcell)
             cells.append(f"{_num(p[0])}, {_num(p[1], '{:.0f}')}")
             shown.update({f"{T}: {h}": v for h, v in zip(heads, cells)})
         num_rows.append(num)
@@ -405,7 +437,7 @@ def method_table(df: pd.DataFrame, table: str, ctx: Context) -> tuple[Table, dic
     num_rows.append(fnum)
     row = {"Method": fnum["label"]}
     for task in TASKS:
-        cells = ["–", fshown[task].get("best_raw", "–"), fshown[task].get("final", "–")] + ["–"] * 6
+        cells = ["–", fshown[task].get("best_raw", "–"), fshown[task].get("final", "–")] + ["–"] * (len(heads) - 3)
         row.update({f"{TASK_LABEL[task]}: {h}": v for h, v in zip(heads, cells)})
     shown_rows.append(row)
     what = {"table1": "Table 1 (best performance and learning time, high-quality demos; Figures 2-3)",
@@ -416,6 +448,8 @@ def method_table(df: pd.DataFrame, table: str, ctx: Context) -> tuple[Table, dic
                "The paper's best performance and learning time (minutes to its best on its own machine) are in the "
                "last column of each task; its minutes and ours measure different things. The paper's claims are "
                "judged in the section \"The paper's claims\"."]
+    if plateau is not None:
+        t.notes.insert(1, plateau_note(ctx))
     if table == "table2":
         t.notes.append("DDPG and DDPG+HER use no demos: their rows are Table 1's runs, as in the paper.")
     return t, groups

@@ -106,6 +106,35 @@ def test_a_method_at_the_floor_is_at_chance_and_has_no_learning_time():
 
 
 @pytest.mark.fast
+def test_tables_show_the_runs_at_plateau_beside_the_budgeted_ones_and_the_readme_their_distance_to_1(tmp_path):
+    from reports.readme import compact_table
+
+    budget = {s: [0.2, 0.5, 0.7, 0.8] for s in range(5)}  # still rising at its last epoch
+    long = {s: [0.2, 0.5, 0.7, 0.8, 0.9, 0.95, 0.96, 0.95, 0.96, 0.96 - 0.01 * (s % 2)] for s in range(5)}
+    plateau = hand_frame(long).assign(profile="plateau")
+    t, _ = tables.method_table(hand_frame(budget), "table1", tables.Context(CFG, "verdicts", floor_table(), plateau))
+    row = t.numbers.set_index("method").loc["td3_caher"]
+    want = np.mean([ema_bias_corrected(r) for r in long.values()], axis=0).max()
+    assert row["push.plateau_best_ema"] == pytest.approx(want) and row["push.plateau_best_ema"] > row["push.best_ema"]
+    assert row["push.plateau_epochs"] == 10 and row["push.plateau_seeds"] == 5
+    assert row["push.plateau_slope_last5_lo"] <= 0 <= row["push.plateau_slope_last5_hi"]  # flat over epochs 6-10
+    shown = t.shown.set_index("Method")
+    head = f"Push: {tables.PLATEAU_HEADER}"
+    assert shown.loc["Ours (TD3+CAHER)", head].startswith(f"{want:.2f} (5 × 10, still rising; slope ")  # the EMA lags
+    assert shown.loc["DDPGfD", head] == "–"  # no runs of it to the plateau
+    assert list(shown.columns).index(head) == list(shown.columns).index("Push: paper: best, minutes") - 1
+    assert any("at plateau" in n and "verdicts profile's budgeted runs" in n for n in t.notes)
+    t.numbers.to_csv(tmp_path / "table1.csv", index=False)
+    ours = next(line for line in compact_table(tmp_path / "table1.csv").splitlines() if line.startswith("| Ours"))
+    assert f"| {want:.2f} ({1 - want:.2f} under 1.00, 5 × 10, still rising) |" in ours
+    # without runs to the plateau the table keeps its columns
+    t, _ = tables.method_table(hand_frame(budget), "table1", ctx())
+    assert head not in t.shown.columns and not t.numbers.filter(like="plateau").shape[1]
+    t.numbers.to_csv(tmp_path / "table1.csv", index=False)
+    assert "plateau" not in compact_table(tmp_path / "table1.csv")
+
+
+@pytest.mark.fast
 def test_floor_uses_the_runs_own_eval_episodes_or_says_it_pooled():
     from reports import floor
 
