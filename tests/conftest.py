@@ -1,6 +1,8 @@
 import os
+import signal
 import subprocess
 import sys
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -12,6 +14,18 @@ import baselines.ddpgfd  # noqa: E402,F401  impl=ddpgfd and impl=gail join caher
 import baselines.gail  # noqa: E402,F401
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt(f"signal {signum}")
+
+
+def pytest_sessionstart(session):
+    """A SIGTERM (a CI timeout, ``kill PID``) ends the run as Ctrl-C does: pytest then runs the fixtures'
+    teardowns, which stop the MLflow servers, PostgreSQL and SLURM daemons that tests start in sessions of their
+    own. Without it those outlive the run."""
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, _interrupt)
 
 
 def _child_env(env: dict | None) -> dict:
