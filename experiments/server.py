@@ -400,7 +400,7 @@ def start_mlflow(p: Paths, port: int, pg_port: int, host: str = "127.0.0.1", aut
         env["MLFLOW_FLASK_SERVER_SECRET_KEY"] = _secret(p.state / "flask_secret_key")
         cmd += ["--app-name", "basic-auth"]
     elif host not in LOOPBACK:
-        print(f"caher-server: warning: the tracking server on {host} has no authentication (--auth none)", file=sys.stderr)
+        print(f"mlflow-server: warning: the tracking server on {host} has no authentication (--auth none)", file=sys.stderr)
     with open(p.mlflow_log, "ab") as log:
         # A session of its own (setsid): stop signals exactly this process group, never others by name.
         proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env,
@@ -498,7 +498,7 @@ def _recorded_choice(state: Path) -> str:
 
 
 def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(prog="caher-server", description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m experiments.server", description=__doc__.split("\n\n")[0])
     sub = ap.add_subparsers(dest="cmd", required=True)
     a = sub.add_parser("start", help="start PostgreSQL and the MLflow tracking server (idempotent)")
     a.add_argument("--dir", default=".pg", help="state folder: cluster, artifacts, logs, pid files (default .pg)")
@@ -545,7 +545,7 @@ def main(argv: list[str] | None = None) -> None:
             PG_CHOICE = _recorded_choice(Path(o.dir))
             print(json.dumps(status(Path(o.dir)), indent=1))
     except ServerError as e:
-        print(f"caher-server: error: {e}", file=sys.stderr)
+        print(f"mlflow-server: error: {e}", file=sys.stderr)
         sys.exit(2)
 
 
