@@ -69,13 +69,15 @@ def _algos(k: int, precision: str):
 
 def build(k: int, variant: str):
     """A warmed-up ``SeedStack`` of ``k`` seeds (``variant`` a key of VARIANTS), or ``OffPolicy`` for "one seed"."""
-    from caher.stacked import SeedStack
+    from caher.stacked import SeedStack, StackedAgent
 
     if variant.startswith("one seed"):
         algo = _algos(1, "bf16" if "bf16" in variant else "fp32")[0]
     else:
         precision, mode = VARIANTS[variant]
         algo = SeedStack(_algos(k, precision), bf16_mode=mode)
+        if k == 1:  # a stack of one trains its algorithm alone ("one seed"); its stacked networks, measured
+            algo.agent = StackedAgent([a.agent for a in algo.algos], mode)
     algo.train(CHUNK)
     return algo
 

@@ -1,5 +1,5 @@
-"""K seeds' learners as one (``train.seeds_per_process=K``, docs/stacked.md): the building block the trainer's
-K-seed loop (caher.trainer.Trainer) trains with.
+"""K seeds' learners as one (``train.seeds_per_process=K``, docs/stacked.md): ``SeedStack``, what the trainer's
+K-seed loop (caher.trainer.Trainer) trains; K = 1 a stack of one, its algorithm alone.
 
 One 3x256 network is too small to fill a core's matrix units or a GPU; K of them side by side are not.
 The K seeds' actors are one :class:`caher.networks.StackedActor` and their 2K critics one
@@ -19,13 +19,13 @@ the step is the sum of the seeds' losses, so each seed's gradient is that of its
 from __future__ import annotations
 
 import copy
-from typing import Iterator, Protocol
+from typing import Iterator
 
 import numpy as np
 import torch
 
 from .agent import Agent, _adam, bc_loss
-from .algos import Algorithm, OffPolicy, update_cycle
+from .algos import Algorithm, update_cycle
 from .collect import StackedNumpyPolicy
 from .networks import StackedActor, StackedCritics, StackedParam
 
@@ -186,60 +186,23 @@ class StackedAgent(Agent):
                                   np.asarray(owner, np.int64))
 
 
-class Learners(Protocol):
-    """What the trainer's loop (caher.trainer.Trainer) drives: its K seeds' algorithms as one, ``Alone`` for
-    K = 1 (any ``Algorithm``, its own single-seed networks: batched and single matmuls differ in the last bits on
-    some CPUs) or ``SeedStack`` for K > 1 (their networks stacked)."""
-
-    def train(self, n_updates: int) -> list[dict[str, float]]:
-        """A cycle's updates of every seed (Algorithm 1, lines 20-26); each seed's metrics."""
-
-    def policy(self, owner: list[int]):
-        """The collection policy; row ``i`` of a step's batch acted on by seed ``owner[i]``."""
-
-    def parameters(self) -> Iterator[torch.Tensor]:
-        """Every trained parameter (checked finite once per epoch)."""
-
-    def pull(self) -> None:
-        """The seeds' own algorithms' state into the learners (at start, after a restore)."""
-
-    def push(self) -> None:
-        """The learners' state back into each seed's own algorithm (before its checkpoint and policy file)."""
-
-
-class Alone:
-    """One seed's algorithm as the loop drives seeds: ``Learners`` for K = 1."""
-
-    def __init__(self, algo: Algorithm):
-        self.algo = algo
-
-    def train(self, n_updates: int) -> list[dict[str, float]]:
-        return [self.algo.train(n_updates)]
-
-    def policy(self, owner: list[int]):
-        return self.algo.collection_policy()
-
-    def parameters(self):
-        return self.algo.parameters()
-
-    def pull(self) -> None:
-        pass  # nothing stacked: the algorithm is its own state
-
-    push = pull
-
-
 class SeedStack:
-    """K seeds' ``OffPolicy`` s (replay, normalisers, prioritiser, generators) and their stacked learner ``agent``:
-    ``Learners`` for K > 1."""
+    """What the trainer's loop (caher.trainer.Trainer) drives: its K seeds' algorithms as one. K > 1: their
+    ``OffPolicy`` s (replay, normalisers, prioritiser, generators) and their stacked learner ``agent``. K = 1 is a
+    stack of one: ``agent`` is None and the seed's algorithm (any ``Algorithm``) trains alone on its own networks,
+    since batched and single matmuls differ in the last bits on AVX2 CPUs and a stacked seed alone is slower
+    (docs/stacked.md)."""
 
-    def __init__(self, algos: list[OffPolicy], bf16_mode: str = "cast"):
+    def __init__(self, algos: list[Algorithm], bf16_mode: str = "cast"):
         self.algos = algos
-        self.agent = StackedAgent([a.agent for a in algos], bf16_mode)
+        self.agent = StackedAgent([a.agent for a in algos], bf16_mode) if len(algos) > 1 else None
 
     def train(self, n_updates: int) -> list[dict[str, float]]:
-        """``n_updates`` steps of all K, each seed's loss means and replay statistics: each seed draws its cycle's
-        batches from its own replay with its own generator and normalises them with its own statistics
-        (``OffPolicy.batches``), then the steps run stacked."""
+        """A cycle's ``n_updates`` updates of every seed (Algorithm 1, lines 20-26); each seed's loss means and
+        replay statistics. Stacked, each seed draws its cycle's batches from its own replay with its own generator
+        and normalises them with its own statistics (``OffPolicy.batches``), then the steps run stacked."""
+        if self.agent is None:
+            return [self.algos[0].train(n_updates)]
         if n_updates <= 0:
             return [{} for _ in self.algos]
         keys = ("x", "x2", "action", "reward", "is_demo")
@@ -250,14 +213,21 @@ class SeedStack:
             algo.agent.updates = self.agent.updates
         return [{**means.of_seed(j), **algo.replay.stats()} for j, algo in enumerate(self.algos)]
 
-    def policy(self, owner: list[int]) -> StackedNumpyPolicy:
-        return self.agent.collection_policy(owner)
+    def policy(self, owner: list[int]):
+        """The collection policy, row ``i`` of a step's batch acted on by seed ``owner[i]`` (None: the one seed's
+        algorithm acts step by step)."""
+        return self.algos[0].collection_policy() if self.agent is None else self.agent.collection_policy(owner)
 
-    def parameters(self):
-        return self.agent.parameters()
+    def parameters(self) -> Iterator[torch.Tensor]:
+        """Every trained parameter (checked finite once per epoch)."""
+        return (self.algos[0] if self.agent is None else self.agent).parameters()
 
     def pull(self) -> None:
-        self.agent.pull()
+        """The seeds' own agents' state into the stacked networks (at start, after a restore)."""
+        if self.agent is not None:
+            self.agent.pull()
 
     def push(self) -> None:
-        self.agent.push()
+        """The stacked state back into each seed's own agent (before its checkpoint and policy file)."""
+        if self.agent is not None:
+            self.agent.push()

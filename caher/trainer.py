@@ -1,13 +1,13 @@
 """The training loop: epochs of collection cycles and updates, deterministic evaluation, logging,
 checkpoints, for K seeds of one config in one process (``train.seeds_per_process``, K = 1 by default;
 docs/stacked.md). Each seed is a ``SeedRun`` (its algorithm, run dir, MLflow run, checkpoint); the
-algorithms train behind ``caher.stacked.Learners``: ``Alone`` (K = 1, any impl) or one ``SeedStack`` (K > 1,
-their networks stacked). ``resume`` continues a run from its checkpoints into the same MLflow runs.
+algorithms train as one ``caher.stacked.SeedStack`` (K > 1: their networks stacked; K = 1: the algorithm alone,
+any impl). ``resume`` continues a run from its checkpoints into the same MLflow runs.
 
 One gradient step of a run, from ``caher-train`` (experiments/train.py): ``Trainer.run`` ->
-``collect_and_update`` -> ``Alone.train`` -> ``OffPolicy.train`` -> ``update_cycle`` (caher/algos.py) -> ``Agent.update``
-(caher/agent.py); K > 1: ``SeedStack.train`` (caher/stacked.py) -> ``update_cycle`` -> ``Agent.update`` on the
-stacked networks.
+``collect_and_update`` -> ``SeedStack.train`` (caher/stacked.py) -> K = 1: ``OffPolicy.train`` -> ``update_cycle``
+(caher/algos.py) -> ``Agent.update`` (caher/agent.py); K > 1: ``update_cycle`` -> ``Agent.update`` on the stacked
+networks.
 """
 
 from __future__ import annotations
@@ -38,7 +38,7 @@ from .identity import (CHECKPOINT_FILE, CONFIG_FILE, EVAL_FILE, JOB_FILE, POLICY
                        resumable)
 from .smoothing import ema_step
 from .schedule import action_jitter, cycle_sizes, eval_seed, mid_cycles, rate, train_seed
-from .stacked import Alone, Learners, SeedStack
+from .stacked import SeedStack
 from .tracking import Tracker, run_name, run_tags
 from .validate import check_seeds_per_process
 
@@ -128,6 +128,17 @@ def seed_dir(run_dir: str | Path, seed: int) -> Path:
     return Path(s.replace("{seed}", str(seed))) if "{seed}" in s else Path(s) / f"s{seed}"
 
 
+def seed_runs(cfg: Config, run_dir: str | Path) -> tuple[list[tuple[Config, Path]], dict | None]:
+    """Each seed's config and run dir, and the job file each seed dir gets (None: none). K = 1 is a run alone: its
+    config and ``run_dir`` as given, no job file (committed runs' dirs and config digests stay as they are).
+    K > 1: seed ``s`` runs ``seed_config`` in ``seed_dir``, whose job file names the job (any seed dir resumes it)."""
+    seeds = [cfg.seed + i for i in range(cfg.train.seeds_per_process)]
+    if len(seeds) == 1:
+        return [(cfg, Path(run_dir))], None
+    job = {"format": "caher-job-v1", "run_dir": str(Path(run_dir).absolute()), "seeds": seeds}
+    return [(seed_config(cfg, s), seed_dir(run_dir, s)) for s in seeds], job
+
+
 def seed_config(cfg: Config, seed: int) -> Config:
     """The job's config as seed ``seed``'s own: only ``seed`` (and a given MLflow run name) differ."""
     c = copy.deepcopy(cfg)
@@ -164,10 +175,8 @@ def find_job(resume: str) -> dict | None:
 
 
 def read_checkpoints(dirs: list[Path], seeds: list[int], job_dir) -> list[dict]:
-    """Every seed's checkpoint, read before anything is written; for K > 1 one clear error when they are not
-    all at the same epoch (a kill between two seeds' writes)."""
-    if len(dirs) == 1:
-        return [checkpoint.load(dirs[0] / CHECKPOINT_FILE)]
+    """Every seed's checkpoint, read before anything is written; one clear error when they are not all at the
+    same epoch (a kill between two seeds' writes)."""
     cks = [checkpoint.load(d / CHECKPOINT_FILE) if resumable(d) else None for d in dirs]
     epochs = [None if ck is None else int(ck["progress"]["epoch"]) for ck in cks]
     if len(set(epochs)) > 1:
@@ -175,8 +184,7 @@ def read_checkpoints(dirs: list[Path], seeds: list[int], job_dir) -> list[dict]:
         raise ValueError(f"resume={job_dir}: the seed dirs of this {len(dirs)}-seed job are at different epochs "
                          f"({at}), so they cannot go on as one job: start the job again")
     if epochs[0] is None:
-        raise checkpoint.CheckpointError(f"no checkpoint in the seed dirs of {job_dir}: "
-                                         "pass the run dir of a job that finished at least one epoch")
+        checkpoint.load(dirs[0] / CHECKPOINT_FILE)  # none anywhere: its error names where it looked
     return cks
 
 
@@ -344,9 +352,9 @@ class Trainer:
         check_seeds_per_process(cfg)
         t = cfg.train
         self.cfg, self.k, self.job_dir = cfg, t.seeds_per_process, str(run_dir)
-        self.seeds = [cfg.seed + i for i in range(self.k)]
-        dirs = [Path(run_dir)] if self.k == 1 else [seed_dir(run_dir, s) for s in self.seeds]
-        cks = read_checkpoints(dirs, self.seeds, run_dir) if resume else [None] * self.k  # before anything is written
+        runs, self.job = seed_runs(cfg, run_dir)
+        self.seeds = [c.seed for c, _ in runs]
+        cks = read_checkpoints([d for _, d in runs], self.seeds, run_dir) if resume else [None] * self.k  # before anything is written
         # the process: torch threads (0: a ThreadTuner that measures 1 against 2), device, the task from a probe env
         self.tuner = None
         if t.torch_threads > 0:
@@ -359,13 +367,12 @@ class Trainer:
         self.spec, self.reward_fn = EnvSpec.of(probe), reward_fn(probe)
         self.cycles = cycle_sizes(t)
         demos, self.demo_ident = load_demos(cfg, self.spec)  # once, for every seed
-        cfgs = [cfg] if self.k == 1 else [seed_config(cfg, s) for s in self.seeds]
-        first = algos.build(cfgs[0], self.spec, self.reward_fn, self.device, demos)
+        first = algos.build(runs[0][0], self.spec, self.reward_fn, self.device, demos)
         # the other seeds share the first one's demo store, read-only
-        rest = [algos.build(c, self.spec, self.reward_fn, self.device, demos, demo_store=first.demo_store) for c in cfgs[1:]]
+        rest = [algos.build(c, self.spec, self.reward_fn, self.device, demos, demo_store=first.demo_store) for c, _ in runs[1:]]
         self.seats = [SeedRun(c, d, a, ck, self.device, self.demo_ident, self.tuner)
-                      for c, d, a, ck in zip(cfgs, dirs, [first, *rest], cks)]
-        self.stack: Learners = Alone(first) if self.k == 1 else SeedStack([s.algo for s in self.seats], bf16_mode)
+                      for (c, d), a, ck in zip(runs, [first, *rest], cks)]
+        self.stack = SeedStack([s.algo for s in self.seats], bf16_mode)
         self.episode_policy = self.stack.policy([0]) is not None  # else the algorithm acts step by step (GAIL)
         self.vector_mode = resolve_vector_mode(t.vector_env, self.k * self.cycles[0], episode_policy=self.episode_policy)
         self.train_envs, self.eval_envs = self._make_envs(env_id)
@@ -374,9 +381,8 @@ class Trainer:
             for seat in self.seats:
                 seat.run_dir.mkdir(parents=True, exist_ok=True)
                 seat.open(env_id)
-                if self.k > 1:  # any seed dir resumes the job
-                    job = {"format": "caher-job-v1", "run_dir": str(Path(self.job_dir).absolute()), "seeds": self.seeds}
-                    (seat.run_dir / JOB_FILE).write_text(json.dumps(job))
+                if self.job:  # a K-seed job: any seed dir resumes it
+                    (seat.run_dir / JOB_FILE).write_text(json.dumps(self.job))
             self.stack.pull()  # the restored agents (or the fresh ones) into the stacked networks
         except BaseException:  # a refused resume or store: the collection workers must not outlive it
             self.close_envs()
@@ -389,20 +395,15 @@ class Trainer:
 
     def _make_envs(self, env_id: str):
         """(training envs, evaluation envs): K * n_envs envs collect, evaluation goes in chunks of at most 10
-        episodes. Worker processes serve both. Otherwise one seed collects on its n_envs envs and, inline,
-        evaluates on envs of its own; K seeds share one batch of them all."""
-        steps, n_envs = self.cfg.task.max_episode_steps, self.cycles[0]
+        episodes. Worker processes serve both; a vector env evaluates on the training envs, and inline evaluation
+        has envs of its own, as in a run alone."""
+        steps, n = self.cfg.task.max_episode_steps, self.k * self.cycles[0]
         n_eval = max(1, min(self.cfg.train.eval_episodes, 10))
-        n = max(self.k * n_envs, n_eval)
         if self.vector_mode == "process":
-            envs = ProcessEpisodeBatch(env_id, n, steps)
-        elif self.k == 1:
-            envs = episode_batch(env_id, n_envs, steps, self.vector_mode)
-            if self.vector_mode == "inline":
-                return envs, EpisodeBatch(env_id, n_eval, steps)
-        else:
-            envs = episode_batch(env_id, n, steps, self.vector_mode)
-        return envs, envs
+            envs = ProcessEpisodeBatch(env_id, max(n, n_eval), steps)
+            return envs, envs
+        envs = episode_batch(env_id, n, steps, self.vector_mode)
+        return envs, EpisodeBatch(env_id, n_eval, steps) if self.vector_mode == "inline" else envs
 
     def close_envs(self) -> None:
         self.train_envs.close()
@@ -488,12 +489,12 @@ class Trainer:
     def run(self) -> dict:
         """Epochs of collect -> update -> refit -> evaluate -> log -> checkpoint, until ``train.epochs`` or a stop
         signal (SIGTERM, SIGINT: the run ends after the current cycle, resumable from its last checkpoint).
-        Returns the last epoch's metrics (K > 1: the seeds' means, and ``per_seed``: each seed's)."""
+        Returns the last epoch's metrics: the seeds' means (K = 1: the run's own), and ``per_seed``: each seed's."""
         t, p = self.cfg.train, self.seats[0].progress
         from tqdm import tqdm
 
         bar = tqdm(total=(t.epochs - p.epoch) * t.episodes_per_epoch, disable=not t.progress, unit="ep", dynamic_ncols=True,
-                   mininterval=1.0, desc=f"{self.cfg.algo}/{self.cfg.task.name}" + (f" x{self.k}" if self.k > 1 else ""))
+                   mininterval=1.0, desc=f"{self.cfg.algo}/{self.cfg.task.name} x{self.k}")
         last = []
         try:
             with outcome(self.seats, self.stop, self.job_dir), self.stop:
@@ -519,17 +520,13 @@ class Trainer:
                         seat.history.append(last[j])
                     bar.write(f"epoch {epoch}/{t.epochs}  eval {_2f(m['eval/success_rate'] for m in last)}"
                               f" (ema {_2f(s.progress.ema for s in self.seats)})"
-                              f"  train {_2f(m['train/success_rate'] for m in last)}  steps {p.env_steps}"
-                              f"{' per seed' if self.k > 1 else ''}  {p.wall_time_s:.0f}s")
+                              f"  train {_2f(m['train/success_rate'] for m in last)}  steps {p.env_steps} per seed  {p.wall_time_s:.0f}s")
         finally:
             bar.close()
             self.close_envs()
-        if len(last) <= 1:
-            return last[0] if last else {}
-        out = {k: float(np.mean([m[k] for m in last])) for k in last[0] if all(k in m for m in last)}
-        out["per_seed"] = last
-        return out
-
+        if not last:
+            return {}
+        return {**{k: float(np.mean([m[k] for m in last])) for k in last[0] if all(k in m for m in last)}, "per_seed": last}
 
 
 

@@ -107,15 +107,14 @@ def app(cfg: DictConfig) -> float:
     from caher.checkpoint import CheckpointError
     from caher.tracking import TrackingError
     from caher.rundir import claim
-    from caher.trainer import Trainer, seed_dir
+    from caher.trainer import Trainer, seed_runs
     from caher.validate import check_hardware, check_tracking, validate
 
     try:
         config, run_dir, resume = resolve(cfg)
         validate(config)
         check_hardware(config)
-        k = config.train.seeds_per_process
-        for d in [run_dir] if k == 1 else [seed_dir(config.run_dir, config.seed + i) for i in range(k)]:
+        for _, d in seed_runs(config, run_dir)[0]:
             claim(d)  # one process per run dir: a second caher-train here is refused before it writes
         if config.mlflow.enabled:
             check_tracking(config.mlflow.tracking_uri)

@@ -93,10 +93,10 @@ def test_a_seed_of_a_k_seed_job_equals_that_seed_run_alone_at_fp32(tmp_path, dem
     batches, smoothing noise, env and exploration seeds from its own generators, so only the matmul kernels may
     differ. Update counts and generator states are exact."""
     monkeypatch.chdir(tmp_path)
-    # 3 eval episodes per seed: the job's 6 go through its 4 envs in two chunks
+    # 3 eval episodes per seed: the job's 6 go through its 3 evaluation envs (as a run alone's) in two chunks
     job = run_job(tmp_path, demos, tmp_path / "job", "seed=3", "train.seeds_per_process=2", "train.vector_env=inline",
                   "train.eval_episodes=3", *switches, algo=algo)
-    assert job.train_envs.n == 4 and job.eval_envs is job.train_envs
+    assert job.train_envs.n == 4 and job.eval_envs.n == 3
     for j, seed in enumerate((3, 4)):
         alone = run_alone(tmp_path, demos, tmp_path / f"alone{seed}", seed, "train.vector_env=inline",
                           "train.eval_episodes=3", *switches, algo=algo)
