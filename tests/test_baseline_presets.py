@@ -35,11 +35,13 @@ def changed(algo: str, base: str) -> dict[str, object]:
 
 
 @pytest.mark.parametrize("algo, want", [
-    ("ddpgfd_tau005", {"agent.tau": 0.005}),
-    ("ddpgfd_cycle", {"agent.target_update": "cycle"}),  # tau 0.05 is the preset's already
-    ("ddpgfd_eps0", {"agent.random_eps": 0.0}),
+    ("ddpgfd_tau005", {"agent.tau": 0.005, "agent.random_eps": 0.3}),
+    ("ddpgfd_cycle", {"agent.target_update": "cycle", "agent.random_eps": 0.3}),  # tau 0.05 is the preset's
+    ("ddpgfd_eps0", {}),
 ])
-def test_each_ddpgfd_screen_preset_changes_its_one_setting(algo, want):
+def test_each_ddpgfd_screen_preset_changes_its_one_setting_of_the_preset_as_screened(algo, want):
+    """The screen ran on ddpgfd with the HER code's random_eps 0.3, which the two losers pin; its winner, random_eps
+    0, is the preset now, so ddpgfd_eps0 differs from ddpgfd in its name only."""
     assert changed(algo, "ddpgfd") == want
 
 
@@ -71,9 +73,9 @@ def test_gail_fair_changes_only_gail_settings():
                                             "extra.bc_steps": 10000, "extra.bc_coef": 1.0}
 
 
-def committed_digests() -> dict[tuple[str, int], str]:
+def committed_digests(folder: Path = COMMITTED) -> dict[tuple[str, int], str]:
     out = {}
-    for f in sorted(COMMITTED.glob("*/runs.csv")):
+    for f in sorted(folder.glob("*/runs.csv")) + sorted(folder.glob("runs.csv")):
         with f.open() as fh:
             for row in csv.DictReader(fh):
                 out[(row["cell"], int(row["seed"]))] = row["config_digest"]
@@ -97,15 +99,22 @@ def screen_dir(monkeypatch):
     monkeypatch.setattr(plan, "HERE", SCREEN)
 
 
-def test_the_ddpgfd_screen_plans_its_four_cells_and_counts_the_committed_preset_cell(screen_dir, tmp_path):
+def test_the_ddpgfd_screen_plans_its_four_cells_and_counts_its_committed_runs(screen_dir, tmp_path):
+    """The three screened cells are, composed today, the runs committed in reports/results/ddpgfd_screen; its ddpgfd
+    cell is today's preset (the committed Table 2 cell), no longer the one screened beside them."""
     runs = plan.plan_runs(["ddpgfd_screen"], "verdicts", tmp_path)
     cells = sorted({r.cell for r in runs})
     assert cells == sorted(f"{a}/pick_and_place/low/n2000/r1:1/l0"
                            for a in ("ddpgfd", "ddpgfd_tau005", "ddpgfd_cycle", "ddpgfd_eps0"))
     assert len(runs) == 20 and {r.epochs for r in runs} == {15}
-    want = committed_digests()
-    base = [r for r in runs if r.algo == "ddpgfd"]
-    assert all(config_digest(r.config()) == want[(r.cell, r.seed)] for r in base)
+    screened, table2 = committed_digests(ROOT / "reports" / "results" / "ddpgfd_screen"), committed_digests()
+    assert len(screened) == 20
+    for r in runs:
+        digest = config_digest(r.config())
+        if r.algo == "ddpgfd":
+            assert digest == table2[(r.cell, r.seed)] != screened[(r.cell, r.seed)], r.key
+        else:
+            assert digest == screened[(r.cell, r.seed)], r.key
 
 
 def test_gail_fair_runs_to_2m_env_steps_on_push_with_3_seeds(screen_dir, tmp_path):

@@ -10,6 +10,9 @@
 #                         agent transitions come from one prioritised buffer, so the demo share of a batch
 #                         follows the priorities (train/demo_share).
 #   actor.action_l2 0     DDPGfD's actor loss has no action penalty (the ddpg presets' HER-code action_l2 is off)
+#   agent.random_eps 0    Gaussian exploration noise only (as td3_caher, Algorithm 1 line 12), not the HER code's
+#                         30 % uniformly random actions: DDPGfD's text asks for neither, and on 5 seeds it ends
+#                         higher by a decided difference (docs/presets.md, "The DDPGfD screen")
 # extra.* (DDPGfD gives the form of loss and priority but no numbers; the numbers are those of DQfD - Hester
 # et al. 2018 - which DDPGfD builds on):
 #   n_step 10             n of the n-step return (DQfD n = 10)                         [not checked, see below]
@@ -31,6 +34,7 @@ impl: ddpgfd
 agent:
   learner: ddpg
   weight_decay: 1.0e-5
+  random_eps: 0.0
 replay:
   her: false
 demos:
