@@ -16,7 +16,7 @@ ROOT = Path(__file__).resolve().parents[1]
 VERDICTS = ROOT / "reports" / "results" / "verdicts"
 OURS_PUSH = "td3_caher/push/high/n2000/r1:1/l1"
 DDPG_PUSH = "ddpg/push/none/n0/r-/l1"
-FD_PUSH = "ddpgfd/push/high/n2000/r1:1/l0"
+FD_PNP = "ddpgfd/pick_and_place/high/n2000/r1:1/l0"
 RATIO_PUSH = "td3_caher/push/high/n2000/r3:1/l1"
 
 
@@ -172,20 +172,20 @@ def test_bad_input_is_one_line(committed, tmp_path, capsys):
 
 @pytest.mark.fast
 def test_cli_against_the_committed_verdicts(tmp_path, capsys):
-    """A td3_caher Push cell and a DDPGfD Push cell of mine: 5 seeds of the committed runs, relabelled. DDPGfD's
+    """A td3_caher Push cell and a DDPGfD PickAndPlace cell of mine: 5 seeds of the committed runs, relabelled. DDPGfD's
     copy reads alike; td3_caher's copy, whose seeds spread more, has an interval of ±0.08 at 5 seeds a side,
     wider than the ±0.05 band, so it reads 'cannot tell' (neither higher nor lower), which is what 5 seeds show."""
     committed = read_union(csv_files([str(VERDICTS / "table1" / "runs.csv")]), finished=True)[0]
-    mine = pd.concat([mine_of(committed, OURS_PUSH), mine_of(committed, FD_PUSH)], ignore_index=True)
+    mine = pd.concat([mine_of(committed, OURS_PUSH), mine_of(committed, FD_PNP)], ignore_index=True)
     mine_csv, out = tmp_path / "mine.csv", tmp_path / "out"
     write_csv(mine, mine_csv)
     assert main(["compare", str(mine_csv), "--with", str(VERDICTS), "--out", str(out)]) == 0
     said = capsys.readouterr().out
-    for name in ("compare.md", "compare.csv", f"{compare.slug(OURS_PUSH)}.png", f"{compare.slug(FD_PUSH)}.png"):
+    for name in ("compare.md", "compare.csv", f"{compare.slug(OURS_PUSH)}.png", f"{compare.slug(FD_PNP)}.png"):
         assert (out / name).stat().st_size > 0, name
     rows = pd.read_csv(out / "compare.csv").set_index("cell")
-    assert rows.loc[FD_PUSH, "final_verdict"] == "alike"
+    assert rows.loc[FD_PNP, "final_verdict"] == "alike"
     assert rows.loc[OURS_PUSH, "final_verdict"] == Answer.UNSURE.value
     assert rows.loc[OURS_PUSH, "final_difference"] == pytest.approx(0.0)
     assert (rows["mine_seeds"] == 5).all() and (rows["committed_seeds"] == 5).all()
-    assert f"{FD_PUSH}: final success alike" in said and "45 committed cells not in mine" in said
+    assert f"{FD_PNP}: final success alike" in said and "45 committed cells not in mine" in said
