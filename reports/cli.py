@@ -196,9 +196,9 @@ def _build(args) -> None:
     info["traj_source"] = traj_source
     plateau = None
     if args.plateau:
-        plateau = read_union(csv_files(args.plateau), finished=True)[0]
-        info["plateau"] = f"{plateau['run_id'].nunique()} finished runs, CSV " + ", ".join(
-            shown_path(p) for p in csv_files(args.plateau))
+        found = csv_files(args.plateau)
+        plateau = read_union(found, finished=True)[0]
+        info["plateau"] = f"{plateau['run_id'].nunique()} finished runs, CSV " + ", ".join(shown_path(p) for p in found)
     report = build(df, info, out, cfg, trajectories=traj, floor_path=args.floor, formats=formats, write_runs=write_runs,
                    sources=paths if args.from_csv else None, plateau=plateau)
     html, _ = write(report)

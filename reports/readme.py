@@ -46,12 +46,17 @@ def plateau_cell(r, t) -> str:
     return f"{_num(x)} ({_num(1 - x)} under 1.00, {int(r[f'{t}.plateau_seeds'])} × {int(r[f'{t}.plateau_epochs'])}{rising})"
 
 
+def has_plateau(table: pd.DataFrame) -> bool:
+    """Whether a Table 1-2 CSV holds runs to the plateau (caher-report build --plateau)."""
+    return table.filter(like="plateau_best_ema").notna().any().any()
+
+
 def compact_table(table_csv: Path) -> str:
     """Table 1 (or 2) in a width the front page can hold: per task, best EMA (paper), best raw and final success
     (aggregate over seeds, range), env steps to the threshold (minutes per seed and how the runs ran), and, where
     the table has runs to the plateau, their best EMA and its distance to the paper's 1.00."""
     df = pd.read_csv(table_csv)
-    at = any(f"{t}.plateau_best_ema" in df and df[f"{t}.plateau_best_ema"].notna().any() for t, _ in TASKS)
+    at = has_plateau(df)
     cols = ["best EMA (paper)", "best raw", "final", "env steps to threshold"] + (["best EMA at plateau"] if at else [])
     head = "| method | " + " | ".join(f"{n}: {c}" for _, n in TASKS for c in cols) + " |"
     lines = [head, "|---" * (1 + len(cols) * len(TASKS)) + "|"]
@@ -139,9 +144,8 @@ def section(results: Path) -> str:
                      f"performance\" (bias-corrected eq. 20), the paper's value in parentheses; env steps to the success "
                      f"threshold, with minutes per seed and how the runs ran (alone, or one of K stacked). The last row "
                      f"is the chance floor: a policy that does nothing, on the same evaluation episodes."
-                     + (" Best EMA at plateau: the same over the plateau profile's runs of the method (30 epochs on "
-                        "Push, 40 on PickAndPlace), how far it lies under the paper's 1.00, and the runs' seeds × "
-                        "epochs." if t.filter(like="plateau_best_ema").notna().any().any() else "") + "\n\n"
+                     + (" Best EMA at plateau: the same over the plateau profile's runs of the method, how far it "
+                        "lies under the paper's 1.00, and the runs' seeds × epochs." if has_plateau(t) else "") + "\n\n"
                      + compact_table(table))
     if (results / "claims.csv").is_file():
         parts.append("The paper's claims (the report's section \"The paper's claims\" has each with the paper's sentence "
