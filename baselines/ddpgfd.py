@@ -418,6 +418,14 @@ class DDPGfD(OffPolicy):
             self.agent.actor_opt = torch.optim.Adam(self.agent.actor.parameters(), lr=cfg.agent.lr_actor,
                                                     weight_decay=o["actor_l2"])
 
+    @staticmethod
+    def length_bound(cfg) -> str | None:
+        """PER's beta reaches 1 at the run's last update (``per_beta_steps`` 0: :func:`total_updates`), so
+        a run's length shapes every epoch of it (caher.algos.length_bound)."""
+        if parse_extra(cfg.extra, DEFAULTS, "ddpgfd")["per_beta_steps"]:
+            return None
+        return "DDPGfD anneals PER's beta over the whole run's updates (extra.per_beta_steps=0)"
+
     def make_prioritiser(self):
         return None
 

@@ -259,6 +259,14 @@ def impl_class(name: str):
     return IMPLS[name]
 
 
+def length_bound(cfg: Config) -> str | None:
+    """Why ``cfg``'s training depends on ``train.epochs`` itself (a schedule over the whole run), so that the run
+    resumed or extended to more epochs, or its first epochs, are not a run of those epochs: the class's own
+    ``length_bound(cfg)`` where it has one; None (the core's methods): epoch e is the same in a run of any length."""
+    own = getattr(impl_class(cfg.impl), "length_bound", None)
+    return own(cfg) if own else None
+
+
 def check_learner(cfg: Config):
     """The class that runs ``cfg.impl`` (``plugins`` imported first), after the one learner rule: ``ValueError``
     (one line naming every valid impl/learner pair) unless ``cfg.agent.learner`` is one of its ``learners``."""

@@ -217,6 +217,9 @@ class Config:
     # validates its own keys (see baselines/).
     extra: dict[str, Any] = field(default_factory=dict)
     resume: Optional[str] = None  # run dir of a run to continue
+    # A finished run of the same config and seed (K > 1: the folder of its s<seed> dirs) that this new run goes on
+    # from: its checkpoint, and its epochs' metrics copied into this run's MLflow run (caher.trainer, SeedRun.open)
+    extend_from: Optional[str] = None
     run_dir: Optional[str] = None  # set by the app to Hydra's run dir; else ./runs/<time>
 
 

@@ -57,7 +57,7 @@ RESUMABLE = ("train.epochs", "train.progress", "train.torch_threads", "train.vec
 # run: where it runs, how it is logged, and how far it goes (train.epochs: a run with fewer epochs than the
 # profile asks is resumed to reach them; train.seeds_per_process: a seed stacked with others gives its curve
 # alone, bit for bit at fp32, docs/stacked.md). Every RESUMABLE key is one (a resume must not make another run).
-VOLATILE = ("run_dir", "resume", "device", "mlflow", "sweep", "train.progress", "train.torch_threads",
+VOLATILE = ("run_dir", "resume", "extend_from", "device", "mlflow", "sweep", "train.progress", "train.torch_threads",
             "train.vector_env", "train.epochs", "train.seeds_per_process", "demos.data_dir", "demos.path")
 # Keys added after runs were saved without them, with the value that matches how those runs
 # behaved (the new default differs), so that resuming an older run does not change its method.

@@ -405,6 +405,25 @@ class Tracker:
             self._flush()  # what an earlier process of this run could not send
         return self.run_id
 
+    def copy_history(self, source: str, upto: int, option: str = "extend_from") -> None:
+        """Every metric of the MLflow run ``source`` (in this store) at the steps up to ``upto`` into this run,
+        with their timestamps, and the tag ``caher.extends`` naming it; ``source`` itself is not changed."""
+        if not self.enabled:
+            return
+        from mlflow.entities import Metric
+
+        try:
+            keys = list(_retry(self.client.get_run, source).data.metrics)
+        except Exception as e:
+            raise TrackingError(f"{option}: the MLflow run {source} that it extends is not in {redact(self.uri)!r} "
+                                f"({_first_line(e)}): extend it with the store it logged to (mlflow.tracking_uri)") from None
+        rows = [Metric(k, m.value, m.timestamp, m.step) for k in keys
+                for m in _retry(self.client.get_metric_history, source, k) if m.step <= upto]
+        for i in range(0, len(rows), 1000):  # MLflow's most metrics a batch
+            _retry(self.client.log_batch, self.run_id, metrics=rows[i:i + 1000], synchronous=True)
+        self.logged_steps |= {m.step for m in rows if m.key == STEP_METRIC}
+        _retry(self.client.set_tag, self.run_id, "caher.extends", source)
+
     def log_params(self, params: dict) -> None:
         if not self.enabled:
             return

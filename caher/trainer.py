@@ -39,7 +39,7 @@ from .identity import (CHECKPOINT_FILE, CONFIG_FILE, EVAL_FILE, JOB_FILE, POLICY
 from .smoothing import ema_step
 from .schedule import action_jitter, cycle_sizes, eval_seed, mid_cycles, rate, train_seed
 from .stacked import SeedStack
-from .tracking import Tracker, run_name, run_tags
+from .tracking import Tracker, TrackingError, run_name, run_tags
 from .validate import check_seeds_per_process
 
 log = logging.getLogger("caher")
@@ -174,14 +174,22 @@ def find_job(resume: str) -> dict | None:
     return {"run_dir": resume, "seeds": list(next(iter(jobs)))}
 
 
-def read_checkpoints(dirs: list[Path], seeds: list[int], job_dir) -> list[dict]:
+def extend_dirs(cfg: Config) -> list[Path]:
+    """The run dirs that a run with ``extend_from`` goes on from, one a seed: ``extend_from`` itself for a run
+    alone, ``seed_dir(extend_from, seed)`` for each seed of a K-seed job (a sweep's ``<cell dir>/s<seed>``,
+    whether those runs trained alone or stacked)."""
+    seeds = [cfg.seed + i for i in range(cfg.train.seeds_per_process)]
+    return [Path(cfg.extend_from)] if len(seeds) == 1 else [seed_dir(cfg.extend_from, s) for s in seeds]
+
+
+def read_checkpoints(dirs: list[Path], seeds: list[int], job_dir, option: str = "resume") -> list[dict]:
     """Every seed's checkpoint, read before anything is written; one clear error when they are not all at the
-    same epoch (a kill between two seeds' writes)."""
+    same epoch (a kill between two seeds' writes). ``option``: the command-line key that named them."""
     cks = [checkpoint.load(d / CHECKPOINT_FILE) if resumable(d) else None for d in dirs]
     epochs = [None if ck is None else int(ck["progress"]["epoch"]) for ck in cks]
     if len(set(epochs)) > 1:
         at = ", ".join(f"seed {s}: {'no checkpoint' if e is None else f'epoch {e}'}" for s, e in zip(seeds, epochs))
-        raise ValueError(f"resume={job_dir}: the seed dirs of this {len(dirs)}-seed job are at different epochs "
+        raise ValueError(f"{option}={job_dir}: the seed dirs of this {len(dirs)}-seed job are at different epochs "
                          f"({at}), so they cannot go on as one job: start the job again")
     if epochs[0] is None:
         checkpoint.load(dirs[0] / CHECKPOINT_FILE)  # none anywhere: its error names where it looked
@@ -194,28 +202,38 @@ class SeedRun:
     ``rng`` (GAIL's exploration), ``progress``, MLflow run (``tracker``), checkpoint, policy file, status file
     and per-epoch metrics (``history``). ``ck``: the checkpoint it resumes from (None: a new run)."""
 
-    def __init__(self, cfg: Config, run_dir: Path, algo, ck: dict | None, device, demo_ident: dict, tuner):
-        self.cfg, self.run_dir, self.algo, self.ck = cfg, Path(run_dir), algo, ck
+    def __init__(self, cfg: Config, run_dir: Path, algo, ck: dict | None, device, demo_ident: dict, tuner,
+                 extends: bool = False):
+        self.cfg, self.run_dir, self.algo, self.ck, self.extends = cfg, Path(run_dir), algo, ck, extends
         self.device, self.demo_ident, self.tuner = device, demo_ident, tuner
         self.rng = np.random.default_rng(cfg.seed)
         self.progress = Progress()
         self.history: list[dict] = []
 
     def open(self, env_id: str) -> None:
-        """The MLflow run (new, or the resumed run's own) and, on resume, the checkpoint's state."""
-        cfg, resume = self.cfg, self.ck is not None
+        """The MLflow run (new, or the resumed run's own) and, from a checkpoint, its state. A run that extends
+        another (``extend_from``) starts from that run's checkpoint in an MLflow run of its own, in its own
+        experiment, with the other run's metrics up to the checkpoint's epoch copied into it (the other run is
+        left as it was): its history is the one a run trained to here without a stop logs, as resume is exact."""
+        cfg, restored = self.cfg, self.ck is not None
         self.tracker = Tracker(cfg.mlflow.enabled, cfg.mlflow.tracking_uri, cfg.mlflow.experiment, spool_dir=self.run_dir)
         run_id, self.pending = None, None
-        if resume:
+        if restored:
             run_id = self._restore(self.ck)
             self.ck = None
+        source, run_id = (run_id, None) if self.extends else (None, run_id)
+        if self.extends and self.tracker.enabled and not source:
+            raise TrackingError(f"extend_from={cfg.extend_from}: that run logged to no MLflow run, so its epochs "
+                                "cannot be copied: extend it with mlflow.enabled=false, or extend a run that logged")
         self.tracker.start(run_id=run_id, run_name=cfg.mlflow.run_name or run_name(cfg),
                            tags=run_tags(cfg, env_id=env_id, run_dir=self.run_dir))
-        if not resume:
+        if run_id is None:
             self.tracker.log_params(OmegaConf.to_container(OmegaConf.structured(cfg), resolve=True, enum_to_str=True))
             self.tracker.log_params({"env_id": env_id, "device_resolved": str(self.device), **self.demo_ident})
+        if source:
+            self.tracker.copy_history(source, upto=self.progress.epoch, option=f"extend_from={cfg.extend_from}")
         (self.run_dir / CONFIG_FILE).write_text(OmegaConf.to_yaml(OmegaConf.structured(cfg)))
-        if resume:
+        if restored:
             self._log_pending()
 
     # -- checkpoints ---------------------------------------------------------------------------
@@ -354,7 +372,14 @@ class Trainer:
         self.cfg, self.k, self.job_dir = cfg, t.seeds_per_process, str(run_dir)
         runs, self.job = seed_runs(cfg, run_dir)
         self.seeds = [c.seed for c, _ in runs]
-        cks = read_checkpoints([d for _, d in runs], self.seeds, run_dir) if resume else [None] * self.k  # before anything is written
+        # before anything is written: this run's own checkpoints (resume), another run's (extend_from), or none
+        extends = bool(cfg.extend_from) and not resume
+        cks = (read_checkpoints([d for _, d in runs], self.seeds, run_dir) if resume
+               else read_checkpoints(extend_dirs(cfg), self.seeds, cfg.extend_from, "extend_from") if extends
+               else [None] * self.k)
+        if extends and int(cks[0]["progress"]["epoch"]) >= t.epochs:
+            raise ValueError(f"extend_from={cfg.extend_from}: that run has {cks[0]['progress']['epoch']} epochs "
+                             f"already and train.epochs={t.epochs}: ask for more epochs than it has")
         # the process: torch threads (0: a ThreadTuner that measures 1 against 2), device, the task from a probe env
         self.tuner = None
         if t.torch_threads > 0:
@@ -370,7 +395,7 @@ class Trainer:
         first = algos.build(runs[0][0], self.spec, self.reward_fn, self.device, demos)
         # the other seeds share the first one's demo store, read-only
         rest = [algos.build(c, self.spec, self.reward_fn, self.device, demos, demo_store=first.demo_store) for c, _ in runs[1:]]
-        self.seats = [SeedRun(c, d, a, ck, self.device, self.demo_ident, self.tuner)
+        self.seats = [SeedRun(c, d, a, ck, self.device, self.demo_ident, self.tuner, extends)
                       for (c, d), a, ck in zip(runs, [first, *rest], cks)]
         self.stack = SeedStack([s.algo for s in self.seats], bf16_mode)
         self.episode_policy = self.stack.policy([0]) is not None  # else the algorithm acts step by step (GAIL)

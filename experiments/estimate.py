@@ -41,7 +41,7 @@ def estimate_s(procs: list[Job], profile: dict, jobs: int, here: dict | None = N
     for job in procs:
         r, k = job.first, len(job.runs)
         epoch_s = per.get(r.algo, per["default"]) * (k * float(profile.get("stacked_epoch_cost", 1.0)) if k > 1 else 1)
-        total += profile.get("start_s", 0) + (r.epochs - (r.done_epochs if r.state == "resume" else 0)) * epoch_s
+        total += profile.get("start_s", 0) + (r.epochs - (r.done_epochs if r.state in ("resume", "extend") else 0)) * epoch_s
     return total / max(1, jobs)
 
 
@@ -69,14 +69,17 @@ def duration(seconds: float, about: bool = True) -> str:
 
 def print_plan(runs: list[Run], experiments: list[str], profile_name: str, profile: dict, jobs: int, launcher: str,
                rerun_changed: bool, seeds_per_job: int = 1, here: dict | None = None) -> list[Job]:
-    counts = {s: sum(r.state == s for r in runs) for s in ("finished", "committed", "resume", "start", "restart", "changed")}
-    todo = [r for r in runs if r.state in ("resume", "start", "restart") or (rerun_changed and r.state == "changed")]
+    counts = {s: sum(r.state == s for r in runs)
+              for s in ("finished", "committed", "resume", "extend", "start", "restart", "changed")}
+    todo = [r for r in runs if r.state in ("resume", "extend", "start", "restart") or (rerun_changed and r.state == "changed")]
     cells = len({r.cell for r in runs})
     committed = f" ({counts['committed']} in committed CSVs)" if counts["committed"] else ""
     print(f"caher-sweep {','.join(experiments)} profile={profile_name} ({profile.get('description', '')})")
     print(f"  {len(runs)} runs = {plural(cells, 'cell')} x {plural(len(profile['seeds']), 'seed')}; "
           f"finished {counts['finished'] + counts['committed']}{committed}, "
-          f"to resume {counts['resume']}, to start {counts['start']}, "
+          f"to resume {counts['resume']}, "
+          + (f"to extend {counts['extend']}, " if counts["extend"] else "")
+          + f"to start {counts['start']}, "
           f"failed to restart {counts['restart']}, "
           f"changed {counts['changed']}{' (to rerun)' if rerun_changed else ' (kept; rerun_changed=true reruns them)'}")
     if profile.get("demo_cap"):
@@ -86,6 +89,8 @@ def print_plan(runs: list[Run], experiments: list[str], profile_name: str, profi
             print(f"  changed: {r.key}: {r.why}")
         if r.state == "restart":
             print(f"  failed, restarting: {r.key}: {r.why}")
+        if r.state == "start" and r.why:
+            print(f"  starts at epoch 0: {r.key}: {r.why}")
     procs = group_jobs(todo, seeds_per_job)
     if not procs:
         print("  nothing to train")

@@ -66,6 +66,8 @@ def command(r: Run | Job, profile: str, threads: int, tracking_uri: str, data_di
         ov.append(f"demos.data_dir={data_dir}")
     if demo_path:
         ov.append(f"demos.path={demo_path}")
+    if r.state == "extend" and not fresh:  # from another profile's run: its dir (a job: the folder of its seed dirs)
+        ov.append(f"extend_from={r.source if k == 1 else r.source.parent}")
     return [*base, *ov, *common]
 
 

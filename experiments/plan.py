@@ -125,8 +125,9 @@ class Run:
     impl: str = "core"  # the class that runs it (caher.algos): only impl=core stacks seeds in one process
     experiments: list[str] = field(default_factory=list)
     run_dir: Path = Path()
-    state: str = "start"  # finished | committed | resume | start | restart | changed
+    state: str = "start"  # finished | committed | resume | extend | start | restart | changed
     done_epochs: int = 0
+    source: Path | None = None  # state extend: the run dir of another profile that it goes on from
     why: str = ""
     device: str | None = None  # the sweep's device= option (where it runs: not part of the cell)
 
@@ -170,7 +171,7 @@ def _job_seeds(run_dir: Path) -> tuple[int, ...] | None:
 
 def group_jobs(todo: list[Run], seeds_per_job: int) -> list[Job]:
     """The processes that run ``todo``: runs to resume as the jobs that made them (one process per K-seed job),
-    runs to start in chunks of up to ``seeds_per_job`` consecutive seeds of one cell (impl=core cells only;
+    runs to start (or to extend from one epoch) in chunks of up to ``seeds_per_job`` consecutive seeds of one cell (impl=core cells only;
     the others one run per process). Order: the first run's place in ``todo`` (seed-major)."""
     jobs: list[Job] = []
     by_job: dict[tuple, Job] = {}
@@ -186,8 +187,8 @@ def group_jobs(todo: list[Run], seeds_per_job: int) -> list[Job]:
                 by_job[key].runs.append(r)
                 continue
             jobs.append(Job([r]))
-        elif seeds_per_job > 1 and r.impl == "core":
-            fresh.setdefault(r.cell, []).append(r)
+        elif seeds_per_job > 1 and r.impl == "core":  # a job starts all its seeds at one epoch
+            fresh.setdefault((r.cell, r.state, r.done_epochs), []).append(r)
         else:
             jobs.append(Job([r]))
     for runs in fresh.values():
@@ -251,6 +252,7 @@ def plan_runs(experiments: list[str], profile_name: str, runs_dir: str | Path, d
 
 def classify(r: Run, data_dir: str | None = None) -> None:
     """Set ``r.state`` from its run dir: the trainer's ``status.json`` and saved ``config.yaml``."""
+    from caher.algos import length_bound
     from caher.tracking import flatten
     from experiments.train import load_saved
 
@@ -261,11 +263,14 @@ def classify(r: Run, data_dir: str | None = None) -> None:
     st = json.loads(status_file.read_text())
     r.done_epochs = int(st.get("epoch", 0))
     want = comparable(r.config())
-    have = comparable(OmegaConf.to_object(load_saved(saved)))
+    saved_cfg = OmegaConf.to_object(load_saved(saved))
+    have, started_for = comparable(saved_cfg), saved_cfg.train.epochs
     if want != have:
         w, h = flatten(want), flatten(have)
         diff = sorted(k for k in w.keys() | h.keys() if w.get(k) != h.get(k))
         r.state, r.why = "changed", ", ".join(diff[:4]) + (" ..." if len(diff) > 4 else "")
+    elif started_for != r.epochs and length_bound(r.config()):  # its epochs would differ from a run of r.epochs
+        r.state, r.why = "changed", f"train.epochs {started_for} -> {r.epochs}: {length_bound(r.config())}"
     elif st.get("status") == "FAILED":
         r.state, r.why = "restart", st.get("reason", "failed")
     elif st.get("status") == "FINISHED" and r.done_epochs >= r.epochs:
@@ -291,6 +296,7 @@ def mark_committed(runs: list[Run], paths: str, profile_name: str) -> None:
     one; ``caher-report build --from`` those CSVs and this store's export gives the whole report."""
     import pandas as pd
 
+    from caher.algos import length_bound
     from caher.identity import config_digest
 
     files: list[Path] = []
@@ -319,7 +325,30 @@ def mark_committed(runs: list[Run], paths: str, profile_name: str) -> None:
         if r.state != "start" or name not in names:
             continue  # what this machine's run dir holds comes first
         digest = config_digest(r.config())
-        if done.get((name, digest), 0) >= r.epochs:
+        reached = done.get((name, digest), 0)
+        # a longer run holds a run of these epochs as its first ones, unless its length shaped them
+        if reached == r.epochs or (reached > r.epochs and not length_bound(r.config())):
             r.state = "committed"
 
 
+
+
+def mark_extensions(runs: list[Run], runs_dir: str | Path, source_profile: str) -> None:
+    """Runs with nothing in their run dir (state ``start``) whose run under the profile ``source_profile``
+    (``<runs_dir>/<source_profile>/<cell>/s<seed>``) is the same run (config and seed; caher.identity.VOLATILE
+    aside) and finished with fewer epochs: state ``extend``, trained from that run's last checkpoint on into this
+    profile's experiment, its epochs copied (``caher-train extend_from=``); that run is left as it is."""
+    from caher.algos import length_bound
+
+    for r in runs:
+        if r.state != "start":
+            continue
+        if length_bound(r.config()):
+            r.why = f"not extended: {length_bound(r.config())}"
+            continue
+        src = Path(runs_dir) / source_profile / r.cell.replace(":", "-") / f"s{r.seed}"
+        other = dataclasses.replace(r, run_dir=src)
+        classify(other)
+        finished = (src / STATUS_FILE).is_file() and json.loads((src / STATUS_FILE).read_text()).get("status") == "FINISHED"
+        if finished and other.state == "resume" and 0 < other.done_epochs < r.epochs:
+            r.state, r.source, r.done_epochs = "extend", src, other.done_epochs

@@ -40,7 +40,7 @@ OPTIONS = {"profile": "quick", "defs_dir": None, "jobs": "0", "launcher": "local
            "tracking_uri": DEFAULT_TRACKING_URI, "rerun_changed": "false", "dry_run": "false",
            "slurm_partition": None, "slurm_time_min": "720", "slurm_signal_delay_s": "300",
            "only": None, "seeds_per_job": None, "device": None, "precision": None,
-           "probe": "true", "committed": None}
+           "probe": "true", "committed": None, "extend_from": None}
 DEVICES = ("cpu", "cuda", "auto")
 PRECISIONS = ("fp32", "bf16")
 # What `caher-sweep --help` says of each option: (the value shown, what it does). Relative paths are made
@@ -68,6 +68,9 @@ HELP = {
     "probe": ("true", "false skips the few-second speed probe of this machine that scales the plan's estimate"),
     "committed": ("CSV,...", "tidy CSVs (caher-report export; a folder stands for every runs.csv under it) whose "
                              "finished runs count as done: a grid split over machines trains only what they lack"),
+    "extend_from": ("PROFILE", "runs that this machine finished under PROFILE with fewer epochs and the same config "
+                               "(<runs_dir>/PROFILE/<cell>/s<seed>) go on from their last checkpoint into this profile's "
+                               "experiment, their epochs copied, instead of starting at epoch 0"),
     "slurm_partition": ("NAME", "launcher=slurm: the partition (default: the cluster's)"),
     "slurm_time_min": ("720", "launcher=slurm: minutes a job may run before it is requeued from its checkpoint"),
     "slurm_signal_delay_s": ("300", "launcher=slurm: seconds before the time limit that SLURM signals the job to stop "
@@ -269,6 +272,13 @@ def run_sweep(argv: list[str], rerun: str | None = None) -> list[dict]:
     check_precision(runs, device)
     if o["committed"]:  # after every override of the runs' configs, which the digest covers
         plan.mark_committed(runs, o["committed"], o["profile"])
+    if o["extend_from"]:  # what is still to start, from another profile's shorter runs
+        src = Path(o["runs_dir"]) / o["extend_from"]
+        if o["extend_from"] == o["profile"] or not src.is_dir():
+            raise SweepError(f"extend_from={o['extend_from']}: " + ("this profile's own runs resume without it"
+                             if o["extend_from"] == o["profile"] else f"no run dirs in {src}") +
+                             "; name another profile whose runs this machine holds under runs_dir")
+        plan.mark_extensions(runs, o["runs_dir"], o["extend_from"])
     here = None
     if probe_on and "update_ms" in (profile.get("probe_ref") or {}) and o["launcher"] == "local":
         from experiments.probe import probe

@@ -7,6 +7,8 @@ Examples::
     caher-train algo=td3_caher seed=0 train.seeds_per_process=3 run_dir=runs/cell   # seeds 0-2 in one process: runs/cell/s0..
     caher-train algo=td3_caher train.seeds_per_process=3 'run_dir="runs/cell-{seed}"'  # or a template (quoted for Hydra)
     caher-train resume=runs/cell/s0   # resume a K-seed job by any of its seed dirs (or its run_dir)
+    caher-train algo=td3_her train.epochs=30 extend_from=runs/td3_her-push-s0/2026-12-14_10-00-00 mlflow.experiment=long
+                                      # a new run that goes on from that finished 12-epoch run, its epochs copied
 """
 
 from __future__ import annotations
@@ -55,6 +57,7 @@ def resolve(cfg: DictConfig, overrides: list[str] | None = None) -> tuple[Config
         from caher.validate import check_resume
 
         check_resume(base, cfg, overrides, cfg.resume)  # before anything is written; RESUMABLE keys pass
+        started_for = int(base.train.epochs)
         for o in overrides:
             key = o.split("=", 1)[0].lstrip("+~")
             if key in RESUMABLE:
@@ -64,11 +67,50 @@ def resolve(cfg: DictConfig, overrides: list[str] | None = None) -> tuple[Config
         if job and OmegaConf.select(base, "train.seeds_per_process") != len(job["seeds"]):
             raise ValueError(f"resume={cfg.resume}: {saved} is not the first seed of a {len(job['seeds'])}-seed job: "
                              "pass the job's run dir")
-        return OmegaConf.to_object(base), run_dir, True
+        config = OmegaConf.to_object(base)
+        if config.train.epochs != started_for:
+            from caher.algos import length_bound
+
+            reason = length_bound(config)
+            if reason:
+                raise ValueError(f"resume={cfg.resume}: {reason}, so this run, started for {started_for} epochs, "
+                                 f"would be another run at train.epochs={config.train.epochs}: resume it with "
+                                 f"train.epochs={started_for}, or start a new run")
+        return config, run_dir, True
     run_dir = Path(cfg.run_dir) if cfg.run_dir else Path(HydraConfig.get().runtime.output_dir)
     cfg.run_dir = str(run_dir)
     anchor_paths(cfg)
-    return OmegaConf.to_object(cfg), run_dir, False
+    config = OmegaConf.to_object(cfg)
+    if config.extend_from:
+        check_extend(config, run_dir)
+    return config, run_dir, False
+
+
+def check_extend(config: Config, run_dir: Path) -> None:
+    """A new run with ``extend_from`` goes on from runs of its own config and seeds (caher.identity.comparable:
+    only where and how far it runs, and how it is logged, may differ): one line naming what differs otherwise."""
+    from caher.algos import length_bound
+    from caher.identity import VOLATILE, comparable
+    from caher.tracking import flatten
+    from caher.trainer import extend_dirs, seed_runs
+
+    for (seed_cfg, own), src in zip(seed_runs(config, run_dir)[0], extend_dirs(config)):
+        if Path(own).absolute() == src.absolute():
+            raise ValueError(f"extend_from={src} is this run's own dir: go on in it with resume={src}")
+        saved = src / CONFIG_FILE
+        if not saved.is_file():
+            raise FileNotFoundError(f"extend_from={config.extend_from}: no {CONFIG_FILE} in {src}; name the run dir of "
+                                    "an earlier caher-train run (a K-seed job: the folder of its s<seed> dirs)")
+        want, have = flatten(comparable(seed_cfg)), flatten(comparable(OmegaConf.to_object(load_saved(saved))))
+        diff = sorted(k for k in want.keys() | have.keys() if want.get(k) != have.get(k))
+        if diff:
+            raise ValueError(f"extend_from={src}: that run differs from this one in {', '.join(diff[:4])}"
+                             f"{' ...' if len(diff) > 4 else ''}; extend a run of the same config and seed (only "
+                             f"{', '.join(VOLATILE)} may differ)")
+    reason = length_bound(config)
+    if reason:
+        raise ValueError(f"extend_from={config.extend_from}: {reason}, so a run extended to train.epochs="
+                         f"{config.train.epochs} is not the run trained straight there: start this one anew")
 
 
 def anchor_paths(cfg: DictConfig) -> None:
