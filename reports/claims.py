@@ -75,6 +75,7 @@ class Part:
     # what the seeds-needed estimate reads (reports.power): the per-seed SD on the quantity's scale, each side's
     # log span of a crossing (speed), each side's per-seed process minutes and the env steps of an epoch
     sd: float = float("nan")
+    borrowed_sd: bool = False  # sd is another part's (reports.needs.with_spread): this one's seeds showed none
     spans: tuple[float, float] = (0.0, 0.0)
     seed_minutes: tuple[float, float] = (float("nan"), float("nan"))
     epoch_steps: float = float("nan")
@@ -236,13 +237,20 @@ def budget_needed(label: str, c: Curves, cfg) -> str:
             f"process hours a seed here; an extrapolation)")
 
 
+def _nanmedian(x) -> float:
+    """The median of the finite values; nan (and no warning) where none is: no seed crossed."""
+    x = np.asarray(x, float)
+    x = x[np.isfinite(x)]
+    return float(np.median(x)) if len(x) else float("nan")
+
+
 def _pooled_sd(xa: np.ndarray, xb: np.ndarray) -> float:
     xa, xb = xa[np.isfinite(xa)], xb[np.isfinite(xb)]
     dof = len(xa) + len(xb) - 2
     if dof < 1:
         return float("nan")
-    return float(math.sqrt((np.var(xa, ddof=1) * (len(xa) - 1) * (len(xa) > 1) +
-                            np.var(xb, ddof=1) * (len(xb) - 1) * (len(xb) > 1)) / dof))
+    # each group's squares about its own mean (none for a group of one, whose ddof=1 variance is nan)
+    return float(math.sqrt(sum(float(np.sum((x - x.mean()) ** 2)) for x in (xa, xb) if len(x)) / dof))
 
 
 def _p_no(kind: str, threshold: float, one_sided) -> float:
@@ -300,13 +308,10 @@ def compare(ctx: Context, a: Side, b: Side, q: str, kind: str, threshold: float,
         d, lo, hi = read_log_ratio(xa, ba, xb, bb, cfg)
         p_no = _p_no(kind, threshold, lambda t, side: log_ratio_p(xa, ba, xb, bb, t, side, cfg))
         with np.errstate(divide="ignore", invalid="ignore"):
-            spans = tuple(float(np.nanmedian(np.where(b_ > 0, np.log(x / b_), np.nan))) if np.isfinite(x).any() else
-                          float("nan") for x, b_ in ((xa, ba), (xb, bb)))
+            spans = tuple(_nanmedian(np.where(b_ > 0, np.log(x / b_), np.nan)) for x, b_ in ((xa, ba), (xb, bb)))
             la, lb = np.log(xa), np.log(xb)
-        span = float(np.nanmedian(np.concatenate([qa["steps_to"] - qa["steps_before"],
-                                                  qb["steps_to"] - qb["steps_before"]])))
-        base.update(span=span, spans=spans, sd=_pooled_sd(la, lb),
-                    steps_to=float(np.nanmedian(np.concatenate([xa, xb]))))
+        span = _nanmedian(np.concatenate([qa["steps_to"] - qa["steps_before"], qb["steps_to"] - qb["steps_before"]]))
+        base.update(span=span, spans=spans, sd=_pooled_sd(la, lb), steps_to=_nanmedian(np.concatenate([xa, xb])))
         notes = short + notes
     else:
         d, lo, hi = difference(xa, xb, cfg)

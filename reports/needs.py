@@ -6,13 +6,16 @@ Per comparison (:class:`reports.claims.Part`): a level or value claim needs n se
 (the observed difference, the pooled per-seed SD, the rule's threshold); a speed claim is also read at R = 1
 and R = 5 readings an epoch (``train.evals_per_epoch``), each seed's crossing span at R being
 ``power.span_at`` of the typical crossing. A claim of several parts needs every undecided part decided for a
-yes (the most seeds any of them needs) and one part for a no (the fewest). The cost is the process minutes per
+yes (the most seeds any of them needs) and one part for a no (the fewest). A part whose seeds show no spread
+(every seed's value the same on both sides: ties at one reading, or at the ceiling) is planned with the
+largest spread of its claim's other parts (:func:`with_spread`), and its line says so. The cost is the process minutes per
 seed of the runs behind each side (a K-seed process's time / K, one core each), times the seeds to add, an
 extra reading of success costing EVAL_SHARE of an epoch (an estimate: 20 eval episodes of 50 steps against 100
 training episodes and their updates)."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -44,6 +47,17 @@ class Need:
     minutes: float = float("nan")  # process minutes of the seeds to add, both sides
     seed_minutes: float = float("nan")  # the longest side's minutes per seed (a cluster's wall time per wave)
     why: str = ""
+    borrowed: bool = False  # planned with another part's spread (with_spread)
+
+
+def with_spread(parts) -> list:
+    """The claim's parts, each without a spread of its own (SD 0 with a finite estimate) given the largest SD of
+    the others, marked ``borrowed_sd``; the rest as they are."""
+    sds = [p.sd for p in parts if np.isfinite(p.sd) and p.sd > 0]
+    if not sds:
+        return list(parts)
+    return [dataclasses.replace(p, sd=max(sds), borrowed_sd=True) if p.sd == 0 and np.isfinite(p.estimate) else p
+            for p in parts]
 
 
 def _design(p, readings: int) -> Design | None:
@@ -82,7 +96,7 @@ def part_need(p, held: bool = True) -> Need | None:
         extra = reading_cost(r)
         add = (max(0, n - p.n_a), max(0, n - p.n_b)) if r == 1 else (n, n)
         ma, mb = (m * extra if np.isfinite(m) else float("nan") for m in p.seed_minutes)
-        need = Need(n, r, add, add[0] * ma + add[1] * mb, max(ma, mb))
+        need = Need(n, r, add, add[0] * ma + add[1] * mb, max(ma, mb), borrowed=p.borrowed_sd)
         if best is None or need.minutes < best.minutes or not np.isfinite(best.minutes):
             best = need
     return best if best is not None else Need(None, why="; ".join(whys))
@@ -92,7 +106,7 @@ def claim_need(v) -> Need | None:
     """What decides the claim ``v`` (reports.claims.Verdict), or None where it is decided or has no runs."""
     if v.answer in (Answer.YES, Answer.NO, Answer.NO_RUNS, Answer.NO_TABLE):
         return None
-    needs = [(p, part_need(p, held=i in v.no_parts)) for i, p in enumerate(v.parts)]
+    needs = [(p, part_need(p, held=i in v.no_parts)) for i, p in enumerate(with_spread(v.parts))]
     open_ = [(p, n) for p, n in needs if n is not None]
     if not open_:
         return None
@@ -112,7 +126,8 @@ def claim_need(v) -> Need | None:
             sides[label] = (have if r == 1 else 0, m)
     add = sum(max(0, n - have) for have, _ in sides.values())
     minutes = sum(max(0, n - have) * m * extra for have, m in sides.values())
-    return Need(n, r, (add, 0), float(minutes), max(m * extra for _, m in sides.values()))
+    return Need(n, r, (add, 0), float(minutes), max(m * extra for _, m in sides.values()),
+                borrowed=any(x.borrowed for _, x in open_))
 
 
 def line(need: Need | None, cores: int = CLUSTER_CORES) -> str:
@@ -128,12 +143,13 @@ def line(need: Need | None, cores: int = CLUSTER_CORES) -> str:
         wall = (f" ({need.minutes / 60:.1f} core-hours here, about {math.ceil(seeds / cores) * need.seed_minutes:.0f} "
                 f"minutes on a cluster of {cores} cores)")
     r = f"{need.readings} reading{'s' if need.readings > 1 else ''} an epoch"
-    return f"undecided: about {need.seeds} seeds a side at {r} decide it with {TARGET:.0%} power{wall}"
+    spread = " (at the spread of the claim's other comparisons: a pair's seeds showed none)" if need.borrowed else ""
+    return f"undecided: about {need.seeds} seeds a side at {r} decide it with {TARGET:.0%} power{wall}{spread}"
 
 
 def fill(verdicts) -> None:
     """Set each undecided verdict's ``needs`` line (and each open part's) in place."""
     for v in verdicts:
-        for p in v.parts:
-            p.needs = line(part_need(p, held=False))
+        for p, q in zip(v.parts, with_spread(v.parts)):
+            p.needs = line(part_need(q, held=False))
         v.needs = line(claim_need(v))

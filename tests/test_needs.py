@@ -75,3 +75,24 @@ def test_a_budget_is_extrapolated_from_a_rising_rate_and_not_from_a_flat_one():
     rising = budget_needed("x", group(0.02), StatsConfig())
     assert "about 112 k env steps to 0.5" in rising, rising
     assert "no rate to extrapolate" in budget_needed("x", group(0.0), StatsConfig())
+
+
+def test_the_spread_a_plan_reads_pools_a_group_of_one_seed_as_no_spread_of_its_own():
+    """One seed of a side crossing (the others short of the threshold) leaves the other side's spread to plan from."""
+    from reports.claims import _pooled_sd
+
+    assert _pooled_sd(np.array([1.0]), np.array([1.0, 2.0, 3.0])) == pytest.approx(1.0)  # sqrt(2 / 2)
+    assert _pooled_sd(np.array([1.0, np.nan]), np.array([2.0, 4.0])) == pytest.approx(math.sqrt(2.0))
+    assert math.isnan(_pooled_sd(np.array([1.0]), np.array([2.0])))  # no degree of freedom
+
+
+def test_a_pair_whose_seeds_tie_is_planned_at_the_spread_of_the_claims_other_pairs_and_says_so():
+    tied = level_part(effect=0.05, sd=0.0)
+    assert needs.part_need(tied).seeds is None and "no spread" in needs.line(needs.part_need(tied))
+    v = Verdict("w", "s", "st", "rule", [tied, level_part(effect=0.1, sd=0.066)])
+    need = needs.claim_need(v)
+    lent = needs.part_need(level_part(effect=0.05, sd=0.066))
+    assert need.seeds == lent.seeds and need.borrowed and "a pair's seeds showed none" in needs.line(need)
+    needs.fill([v])
+    assert "a pair's seeds showed none" in v.parts[0].needs and "showed none" not in v.parts[1].needs
+    assert v.parts[0].sd == 0.0  # the part itself keeps what its seeds showed
