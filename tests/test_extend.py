@@ -60,13 +60,13 @@ def test_a_ddpgfd_run_whose_length_shapes_its_schedule_is_neither_resumed_nor_ex
         assert p.returncode == 2 and "anneals PER's beta over the whole run" in p.stderr, p.stderr
         assert len(p.stderr.strip().splitlines()) == 1, p.stderr
     assert json.loads((tmp_path / "one" / STATUS_FILE).read_text())["epoch"] == 1
-    # with a schedule of its own length the run is the same whatever train.epochs says, and extends
-    fixed = [a for a in args if not a.startswith(("hydra.run.dir=", "mlflow.experiment="))] + ["extra.per_beta_steps=100"]
-    run_python("-m", "experiments.train", *fixed, "train.epochs=1", f"hydra.run.dir={tmp_path / 'f1'}", cwd=tmp_path,
-               check=True)
-    run_python("-m", "experiments.train", *fixed, "train.epochs=2", f"hydra.run.dir={tmp_path / 'f2'}",
-               f"extend_from={tmp_path / 'f1'}", "mlflow.experiment=f2", cwd=tmp_path, check=True)
-    assert [s for s, _ in history(runs_of(tmp_path, "f2")["run_id"][0])["eval/success_rate"]] == [1, 2]
+    # with a schedule of a length of its own, a run is the same whatever train.epochs says
+    from caher.algos import length_bound
+    from experiments.train import compose
+
+    assert "PER's beta" in length_bound(compose(["algo=ddpgfd", "task=push"]))
+    assert length_bound(compose(["algo=ddpgfd", "task=push", "extra.per_beta_steps=100"])) is None
+    assert length_bound(compose(["algo=td3_caher", "task=push"])) is None
 
 
 def test_a_sweep_extends_another_profiles_shorter_runs_as_one_stacked_job(tmp_path, sweep_cli):

@@ -2,6 +2,9 @@
 # eval episodes, 5 seeds a cell stacked in one process) for 30 epochs on Push and 40 on PickAndPlace, where the
 # verdicts runs (12 / 15 epochs) were still rising (their best EMA peaks at the last epoch). The report measures
 # "at plateau" as the slope of success over the last 5 epochs with its interval (reports.stats.plateau_slope).
+# DDPGfD anneals PER's beta over the whole run, so its plateau runs are runs of their own from epoch 1 (their
+# first 12 / 15 epochs are not the verdicts runs'); td3_caher's are the same run as far as those go, and a
+# machine that holds the verdicts runs' dirs can go on from them: extend_from=verdicts (docs/sweeps.md).
 #   caher-sweep table1,table2 profile=plateau only=td3_caher,ddpgfd jobs=2
 description: Tables 1-2's demo methods to their plateau, 5 seeds x 30 / 40 epochs at 40 updates per cycle
 seeds: [0, 1, 2, 3, 4]
