@@ -276,9 +276,11 @@ def init_store(tracking_uri: str, experiment: str) -> None:
 
 
 def launch(todo: list[Job], profile_name: str, jobs: int, launcher: str, tracking_uri: str, data_dir: str | None,
-           demo_paths: dict[str, str], runs_dir: str, slurm: dict | None = None, rerun: str = "") -> list[dict]:
+           demo_paths: dict[str, str], runs_dir: str, slurm: dict | None = None, rerun: str = "",
+           after=None) -> list[dict]:
     """Run the jobs, ``jobs`` at a time, through ``launcher``; a result row per run. ``rerun``: the command that
-    resumes them, for the hint a stop prints (caher-sweep's :func:`experiments.sweep.rerun_command`)."""
+    resumes them, for the hint a stop prints (caher-sweep's :func:`experiments.sweep.rerun_command`). ``after(job)``:
+    called as each job ends well (caher-sweep's export_to), the line it returns printed."""
     from tqdm import tqdm
 
     threads = torch_threads(jobs) if launcher == "local" else max(1, int((slurm or {}).get("cpus", 1)))
@@ -311,6 +313,10 @@ def launch(todo: list[Job], profile_name: str, jobs: int, launcher: str, trackin
             log = log_dir / _log_name(job)
             lines = [x for x in log.read_text(errors="replace").splitlines() if x.strip()] if log.is_file() else []
             bar.write(f"failed (exit {res['rc']}): {job.name}: {lines[-1][:200] if lines else res.get('error', '')}; log {log}")
+        elif after is not None and res["rc"] == 0:
+            said = after(job)
+            if said:
+                bar.write(said)
         bar.update(len(job.runs))
 
     if launcher == "local":

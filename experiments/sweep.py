@@ -40,7 +40,7 @@ OPTIONS = {"profile": "quick", "defs_dir": None, "jobs": "0", "launcher": "local
            "tracking_uri": DEFAULT_TRACKING_URI, "rerun_changed": "false", "dry_run": "false",
            "slurm_partition": None, "slurm_time_min": "720", "slurm_signal_delay_s": "300",
            "only": None, "seeds_per_job": None, "device": None, "precision": None,
-           "probe": "true", "committed": None, "extend_from": None}
+           "probe": "true", "committed": None, "extend_from": None, "export_to": None}
 DEVICES = ("cpu", "cuda", "auto")
 PRECISIONS = ("fp32", "bf16")
 # What `caher-sweep --help` says of each option: (the value shown, what it does). Relative paths are made
@@ -71,6 +71,9 @@ HELP = {
     "extend_from": ("PROFILE", "runs that this machine finished under PROFILE with fewer epochs and the same config "
                                "(<runs_dir>/PROFILE/<cell>/s<seed>) go on from their last checkpoint into this profile's "
                                "experiment, their epochs copied, instead of starting at epoch 0"),
+    "export_to": ("FOLDER", "after each job that ends well, this store's finished runs of each grid of the sweep written "
+                            "to FOLDER/<grid>/runs.csv (caher-report export --experiment GRID, over what that CSV holds): "
+                            "a machine lost mid-sweep loses only the jobs still running"),
     "slurm_partition": ("NAME", "launcher=slurm: the partition (default: the cluster's)"),
     "slurm_time_min": ("720", "launcher=slurm: minutes a job may run before it is requeued from its checkpoint"),
     "slurm_signal_delay_s": ("300", "launcher=slurm: seconds before the time limit that SLURM signals the job to stop "
@@ -194,13 +197,15 @@ def absolute_paths(o: dict[str, str | None], cwd: Path | None = None) -> None:
 
     o["data_dir"] = absolute(o["data_dir"] or os.environ.get("CAHER_DATA") or "data")
     o["runs_dir"] = absolute(o["runs_dir"])
+    if o.get("export_to"):
+        o["export_to"] = absolute(o["export_to"])
     o["tracking_uri"] = absolute_uri(o["tracking_uri"], base)
 
 
 def rerun_command(argv: list[str], o: dict[str, str | None]) -> str:
     """The user's own command as the hints print it (a stop's, a failure's), to copy into a shell in any folder:
     the experiment and every option given (``dry_run=`` left out), each path as the sweep read it, absolute
-    (``defs_dir``, ``data_dir``, ``runs_dir``, a file store in ``tracking_uri``, ``committed``), and the
+    (``defs_dir``, ``data_dir``, ``runs_dir``, ``export_to``, a file store in ``tracking_uri``, ``committed``), and the
     ``data_dir`` that ``$CAHER_DATA`` chose. Call it after :func:`absolute_paths`."""
     import shlex
 
@@ -220,6 +225,25 @@ def rerun_command(argv: list[str], o: dict[str, str | None]) -> str:
             v = redact(v)
         words.append(f"{k}={v}")
     return shlex.join(words)
+
+
+def exporter(o: dict, experiments: list[str]):
+    """``export_to``: what runs after each job that ended well, the grids of the sweep that hold its cell
+    exported to ``<export_to>/<grid>/runs.csv`` (reports.gather.export, merged over the CSV there); a line to
+    print. An export that fails says so and how to write it by hand; the sweep goes on."""
+    def after(job) -> str:
+        from reports.gather import export
+
+        lines = []
+        for grid in sorted({g for r in job.runs for g in r.experiments} & set(experiments)):
+            out = Path(o["export_to"]) / grid / "runs.csv"
+            try:
+                lines.append(f"caher-sweep: {export(o['profile'], o['tracking_uri'], out, grid)}")
+            except Exception as e:  # the sweep's runs matter more than their export
+                lines.append(f"caher-sweep: export_to: {out} not written ({str(e).splitlines()[0] if str(e) else type(e).__name__}); "
+                             f"caher-report export --profile {o['profile']} --experiment {grid} -o {out} writes it")
+        return "\n".join(lines)
+    return after
 
 
 def run_sweep(argv: list[str], rerun: str | None = None) -> list[dict]:
@@ -298,7 +322,7 @@ def run_sweep(argv: list[str], rerun: str | None = None) -> list[dict]:
                            signal.SIGINT) from None
     t0 = time.time()
     results = launch.launch(todo, o["profile"], jobs, o["launcher"], o["tracking_uri"], o["data_dir"], demo_paths,
-                            o["runs_dir"], slurm, rerun)
+                            o["runs_dir"], slurm, rerun, after=exporter(o, experiments) if o["export_to"] else None)
     failed = [r for r in results if r["rc"] != 0]
     took = estimate.duration(time.time() - t0, about=False)
     print(f"caher-sweep: {len(results) - len(failed)} of {len(results)} runs ended well in {took}"

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from .gather import (DEFAULT_URI, REPORT_TAG, ReportError, csv_files, experiment_name, gather, merge_export,
+from .gather import (DEFAULT_URI, REPORT_TAG, ReportError, csv_files, experiment_name, export, gather, merge_export,
                      read_csv, read_union, write_csv)
 from .stats import EMA_FORMS, StatsConfig
 
@@ -215,25 +215,7 @@ def _build(args) -> None:
 def _export(args) -> None:
     if not args.profile:
         raise ReportError("export needs --profile")
-    df, info = gather(args.profile, _uri(args), unfinished=args.unfinished)
-    if args.experiment:
-        grids = sorted({g for v in df["experiments"] for g in str(v).split(",") if g})
-        from .tables import in_experiment
-
-        df = df[in_experiment(df, args.experiment)]
-        if df.empty:
-            raise ReportError(f"--experiment {args.experiment}: no runs of that grid in {experiment_name(args.profile)}; "
-                              f"it has {', '.join(grids) or 'none'}")
-    kept = 0
-    if Path(args.output).exists() and not args.replace:
-        df, kept = merge_export(read_csv(args.output), df)
-    write_csv(df, args.output)
-    skipped = ", ".join(f"{n} {s}" for s, n in sorted(info["skipped"].items())) or "none"
-    by = df.groupby("status")["run_id"].nunique()
-    runs = ", ".join(f"{n} {s.lower()}" for s, n in sorted(by.items()))
-    print(f"{runs} runs, {len(df)} (run, epoch) rows -> {args.output} (skipped: {skipped})")
-    if kept:
-        print(f"  of them {kept} kept from the CSV already there, which this store does not hold (--replace drops them)")
+    print(export(args.profile, _uri(args), args.output, args.experiment, args.unfinished, args.replace))
 
 
 def _trajectories(args) -> None:

@@ -103,6 +103,35 @@ def merge_export(old: pd.DataFrame, new: pd.DataFrame) -> tuple[pd.DataFrame, in
     return pd.concat([keep, new], ignore_index=True), keep["run_id"].nunique()
 
 
+def in_experiment(df: pd.DataFrame, name: str) -> pd.Series:
+    """Rows whose ``caher.experiment`` list names ``name`` (a cell shared by two grids is one run in both)."""
+    return df["experiments"].str.split(",").apply(lambda xs: name in [x.strip() for x in xs])
+
+
+def export(profile: str, uri: str, out: str | Path, experiment: str | None = None, unfinished: bool = False,
+           replace: bool = False) -> str:
+    """``caher-report export``: this store's runs of ``profile`` (of the grid ``experiment`` only; finished ones
+    unless ``unfinished``) written to the tidy CSV ``out``, with the runs the CSV held that this store lacks
+    (:func:`merge_export`) unless ``replace``. Returns what it wrote, in words."""
+    df, info = gather(profile, uri, unfinished=unfinished)
+    if experiment:
+        grids = sorted({g for v in df["experiments"] for g in str(v).split(",") if g})
+        df = df[in_experiment(df, experiment)]
+        if df.empty:
+            raise ReportError(f"--experiment {experiment}: no runs of that grid in {experiment_name(profile)}; "
+                              f"it has {', '.join(grids) or 'none'}")
+    kept = 0
+    if Path(out).exists() and not replace:
+        df, kept = merge_export(read_csv(out), df)
+    write_csv(df, out)
+    skipped = ", ".join(f"{n} {s}" for s, n in sorted(info["skipped"].items())) or "none"
+    by = df.groupby("status")["run_id"].nunique()
+    runs = ", ".join(f"{n} {s.lower()}" for s, n in sorted(by.items()))
+    return (f"{runs} runs, {len(df)} (run, epoch) rows -> {out} (skipped: {skipped})"
+            + (f"\n  of them {kept} kept from the CSV already there, which this store does not hold (--replace drops them)"
+               if kept else ""))
+
+
 def read_csv(path: str | Path) -> pd.DataFrame:
     if not Path(path).exists():
         raise ReportError(f"no such CSV: {path} (write one with `caher-report export --profile PROFILE -o {path}`)")

@@ -14,6 +14,7 @@ import pandas as pd
 
 from . import floor as floor_lib
 from . import paper
+from .gather import in_experiment
 from .paper import LABEL, MAKE_TARGET, TASK_LABEL, TASKS
 from .stats import (Curves, StatsConfig, aggregate, aggregate_name, best_smoothed, curves, difference,
                     difference_method, final, interval, per_seed, plateau_slope, read_log_ratio, seed_range,
@@ -29,11 +30,6 @@ def in_checkout() -> bool:
 
 
 # ---- selecting a grid's runs from the tidy table ---------------------------------------------------------
-
-
-def in_experiment(df: pd.DataFrame, name: str) -> pd.Series:
-    """Rows whose ``caher.experiment`` list names ``name`` (a cell shared by two grids is one run in both)."""
-    return df["experiments"].str.split(",").apply(lambda xs: name in [x.strip() for x in xs])
 
 
 def method_rows(df: pd.DataFrame, table: str, task: str) -> pd.DataFrame:

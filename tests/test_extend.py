@@ -4,6 +4,7 @@ equal to a run trained that far without a stop; and caher-sweep's extend_from=PR
 import json
 
 import mlflow
+import pandas as pd
 import pytest
 import yaml
 
@@ -69,7 +70,7 @@ def test_a_ddpgfd_run_whose_length_shapes_its_schedule_is_neither_resumed_nor_ex
     assert length_bound(compose(["algo=td3_caher", "task=push"])) is None
 
 
-def test_a_sweep_extends_another_profiles_shorter_runs_as_one_stacked_job(tmp_path, sweep_cli):
+def test_a_sweep_extends_another_profiles_shorter_runs_as_one_stacked_job_and_exports_it(tmp_path, sweep_cli):
     d = tmp_path / "defs"
     (d / "profiles").mkdir(parents=True)
     (d / "tiny.yaml").write_text(yaml.safe_dump({"methods": ["td3_her"], "tasks": ["reach"], "axes": {}}))
@@ -80,7 +81,14 @@ def test_a_sweep_extends_another_profiles_shorter_runs_as_one_stacked_job(tmp_pa
     sweep_cli("tiny", "profile=short", f"defs_dir={d}")
     plan = sweep_cli("tiny", "profile=long", f"defs_dir={d}", "extend_from=short", "dry_run=true", "probe=false")
     assert "to extend 2, to start 0" in plan.stdout and "2 runs to train in 1 process" in plan.stdout, plan.stdout
-    sweep_cli("tiny", "profile=long", f"defs_dir={d}", "extend_from=short")
+    (tmp_path / "results" / "tiny").mkdir(parents=True)  # a run of another machine that the export keeps
+    pd.DataFrame([dict(run_id="elsewhere", algo="td3_her", task="reach", seed=7, epoch=1, success=0.5,
+                       profile="long", cell="td3_her/reach/none/n0/r1:1/l0", status="FINISHED")]).to_csv(
+        tmp_path / "results" / "tiny" / "runs.csv", index=False)
+    done = sweep_cli("tiny", "profile=long", f"defs_dir={d}", "extend_from=short", f"export_to={tmp_path / 'results'}")
+    assert "3 finished runs, 5 (run, epoch) rows ->" in done.stdout and "of them 1 kept" in done.stdout, done.stdout
+    csv = pd.read_csv(tmp_path / "results" / "tiny" / "runs.csv")  # the job's runs, exported as it ended
+    assert sorted(csv.groupby("run_id")["epoch"].max()) == [1, 2, 2] and set(csv["profile"]) == {"long"}
     short, long = runs_of(tmp_path, "caher-short"), runs_of(tmp_path, "caher-long")
     assert len(long) == 2 and set(long["status"]) == {"FINISHED"}
     for _, row in long.iterrows():
