@@ -254,6 +254,24 @@ def train(cells: dict[identity.Cell, Growth], o: dict, committed: Path) -> None:
         export(o, c.cell, out)
 
 
+def stale(cells: dict[identity.Cell, Growth], o: dict, df) -> list[str]:
+    """The cells to grow whose committed runs carry another config digest (caher.identity.config_digest) than
+    their seed's run composed today under the profile, as caher-sweep composes it: a preset changed since."""
+    from experiments import plan as sweep_plan
+
+    prof = sweep_plan.load_yaml("profile", o["profile"])
+    out = []
+    for c in cells.values():
+        ov = (*sweep_plan.search_path(), *overrides_of(c.cell), f"train.epochs={prof['epochs'][c.cell.task]}",
+              f"train.eval_episodes={prof['eval_episodes']}", *prof.get("overrides", []))
+        cfg = sweep_plan.composed(ov)
+        runs = df[df["cell"] == c.key][["seed", "config_digest"]].dropna().drop_duplicates()
+        if any(identity.config_digest(dataclasses.replace(cfg, seed=int(seed))) != digest
+               for seed, digest in runs.itertuples(index=False)):
+            out.append(c.key)
+    return out
+
+
 def rerun_command(o: dict, committed: Path) -> str:
     """This command as its sweeps' hints print it (a stop's, a failure's: rerunning it resumes the batch), to copy
     into a shell in any folder: ``committed=`` and every option not at its default, each path absolute."""
@@ -328,6 +346,12 @@ def run(argv: list[str]) -> dict:
         if not dry_run:
             write_state(state_path, states)  # every look taken is committed before anything else runs
         cells, lines = plan(read, max_n, budget, batch, algos)
+        old = stale(cells, o, df)
+        if old:  # seeds of today's preset beside seeds of another config would be one cell of two runs
+            raise DecideError(f"{len(old)} of the cells to grow hold committed runs of another config than their "
+                              f"preset and profile give today ({', '.join(old[:3])}{' ...' if len(old) > 3 else ''}): "
+                              f"train them again first (caher-sweep <grid> profile={o['profile']} committed="
+                              f"{o['committed']} trains what no longer matches), then decide")
         print_plan(cells, lines, budget, jobs)
         if not cells or dry_run:
             return states

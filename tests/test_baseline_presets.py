@@ -6,6 +6,7 @@ settings live in ``extra`` at defaults that leave a run's config as it was)."""
 from __future__ import annotations
 
 import csv
+import dataclasses
 from pathlib import Path
 
 import pytest
@@ -46,12 +47,14 @@ def test_each_ddpgfd_screen_preset_changes_its_one_setting_of_the_preset_as_scre
 
 
 @pytest.mark.parametrize("algo, want", [
-    ("td3_caher_u40", {"train.updates_per_cycle": 40}),
-    ("td3_caher_u40_per_part", {"train.updates_per_cycle": 40, "caher.ranking": "per_part"}),
-    ("td3_caher_u40_eps03", {"train.updates_per_cycle": 40, "agent.random_eps": 0.3}),
+    ("td3_caher_u40", {"train.updates_per_cycle": 40, "agent.random_eps": 0.0}),
+    ("td3_caher_u40_per_part", {"train.updates_per_cycle": 40, "caher.ranking": "per_part", "agent.random_eps": 0.0}),
+    ("td3_caher_u40_eps03", {"train.updates_per_cycle": 40}),
 ])
 def test_each_td3_caher_screen_preset_on_the_kept_base_changes_its_one_setting(algo, want):
-    """The 5-seed screen's follow-ups change one setting of the preset it kept (td3_caher at 40 updates a cycle)."""
+    """The 5-seed screen's follow-ups change one setting of the base it kept (td3_caher at 40 updates a cycle with
+    random_eps 0, which they pin); its winner, random_eps 0.3, is the preset now, so td3_caher_u40_eps03 differs
+    from td3_caher only in the update rate, 40, which every profile runs td3_caher at."""
     assert changed(algo, "td3_caher") == want
 
 
@@ -115,6 +118,22 @@ def test_the_ddpgfd_screen_plans_its_four_cells_and_counts_its_committed_runs(sc
             assert digest == table2[(r.cell, r.seed)] != screened[(r.cell, r.seed)], r.key
         else:
             assert digest == screened[(r.cell, r.seed)], r.key
+
+
+def test_the_td3_caher_screen_counts_its_committed_runs_and_its_random_eps_cell_is_the_preset(screen_dir, tmp_path):
+    """Every committed run of the 5-seed screen is, composed today, the run it was (its presets pin the random_eps 0
+    base they were screened on); its random_eps 0.3 cell, the winner, composes as td3_caher does today."""
+    runs = plan.plan_runs(["screen5"], "screen5", tmp_path)
+    screened = committed_digests(ROOT / "reports" / "results" / "screen5")
+    assert len(screened) == 30
+    ran = [r for r in runs if (r.cell, r.seed) in screened]
+    assert len(ran) == 30
+    for r in ran:
+        assert config_digest(r.config()) == screened[(r.cell, r.seed)], r.key
+    winner = next(r for r in ran if r.algo == "td3_caher_u40_eps03")
+    today = compose([SEARCH, "algo=td3_caher", *winner.overrides[2:], "train.updates_per_cycle=40"])  # every profile's
+    today = dataclasses.replace(today, seed=winner.seed)
+    assert config_digest(dataclasses.replace(today, algo=winner.algo)) == config_digest(winner.config())
 
 
 def test_gail_fair_runs_to_2m_env_steps_on_push_with_3_seeds(screen_dir, tmp_path):

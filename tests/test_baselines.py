@@ -171,13 +171,14 @@ def test_cli_ddpgfd_logs_to_mlflow_and_bad_extra_key_is_one_line(tmp_path, demo_
 
 
 @pytest.mark.fast
-def test_td3_caher_explores_with_gaussian_noise_only():
-    """Algorithm 1, line 12: a ~ pi(s||g) + N(0, sigma); no uniformly random actions (random_eps)."""
-    for algo in ("td3_caher", "td3_caher_bc"):
+def test_td3_caher_bc_explores_with_gaussian_noise_only_and_td3_caher_also_uniformly():
+    """Algorithm 1, line 12: a ~ pi(s||g) + N(0, sigma), no uniformly random actions: td3_caher_bc. td3_caher adds the
+    HER code's random_eps 0.3, which its 5-seed screen chose (docs/presets.md)."""
+    for algo, eps in (("td3_caher", 0.3), ("td3_caher_bc", 0.0)):
         cfg = compose([f"algo={algo}"])
-        assert cfg.agent.random_eps == 0.0 and cfg.agent.expl_noise > 0, algo
+        assert cfg.agent.random_eps == eps and cfg.agent.expl_noise > 0, algo
         assert cfg.actor.action_l2 == 1.0 and cfg.caher.curiosity and cfg.caher.lambda_h == 0.5, algo
-    a = OffPolicy(compose(["algo=td3_caher", "demos.count=0", "mlflow.enabled=false"]), SPEC, dist_reward,
+    a = OffPolicy(compose(["algo=td3_caher_bc", "demos.count=0", "mlflow.enabled=false"]), SPEC, dist_reward,
                   torch.device("cpu"))
     obs, goal = np.zeros((4000, SPEC.obs_dim), np.float32), np.zeros((4000, SPEC.goal_dim), np.float32)
     mean = a.act(obs, None, goal, explore=False)

@@ -101,3 +101,19 @@ def test_its_sweeps_hints_name_this_command_with_its_folders_absolute(committed,
     cell = Cell.parse("td3_caher/push/high/n2000/r1:1/l1")
     decide.train({cell: decide.Growth(cell, 5, 6)}, o, tmp_path / "results")
     assert seen["rerun"] == decide.rerun_command(o, tmp_path / "results") and seen["args"][0] == "decide_cell"
+
+
+def test_a_cell_whose_committed_runs_ran_another_config_is_refused_before_seeds_are_added():
+    """Seeds of today's preset beside committed seeds of an older one would be one cell of two runs: the cells a
+    batch grows are checked by config digest, composed as caher-sweep composes their runs."""
+    import pandas as pd
+
+    committed = gather.read_csv(gather.csv_files(["reports/results/verdicts/table1"])[0])
+    cell = Cell.parse("ddpgfd/push/high/n2000/r1:1/l0")
+    rows = committed[committed["cell"] == str(cell)][["cell", "seed", "config_digest"]].drop_duplicates()
+    assert len(rows) == 5
+    grow = {cell: decide.Growth(cell, have=5, want=10)}
+    o = {"profile": "verdicts"}
+    assert decide.stale(grow, o, rows) == []  # the committed DDPGfD runs are today's preset's
+    other = rows.assign(config_digest=rows["config_digest"].where(rows["seed"] != 3, "0" * 16))
+    assert decide.stale(grow, o, pd.DataFrame(other)) == [str(cell)]

@@ -134,8 +134,8 @@ def test_td3_caher_bc_is_td3_caher_plus_filtered_bc_and_logs_it(tmp_path, demos)
 
     cfg_base, cfg_bc = compose(["algo=td3_caher"]), compose(["algo=td3_caher_bc"])
     base, bc = (flatten(OmegaConf.to_container(OmegaConf.structured(c))) for c in (cfg_base, cfg_bc))
-    assert {k for k in base if base[k] != bc[k]} == {"algo", "actor.bc_weight"}  # random_eps = 0 in both
-    assert cfg_bc.actor.bc_weight > 0 and cfg_bc.agent.random_eps == 0 and cfg_bc.actor.bc_qfilter
+    assert {k for k in base if base[k] != bc[k]} == {"algo", "actor.bc_weight", "agent.random_eps"}
+    assert cfg_bc.actor.bc_weight > 0 and cfg_bc.agent.random_eps == 0 and cfg_bc.actor.bc_qfilter  # Gaussian only
     cfg = compose(["algo=td3_caher_bc", "task=push", f"demos.path={demos}", *TINY, "mlflow.enabled=false"])
     tr = Trainer(cfg, tmp_path)
     tr.run()

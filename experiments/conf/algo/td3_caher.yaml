@@ -23,12 +23,13 @@
 # agent.tau: 0.005 after every policy_delay = 2nd critic update is Algorithm 1, line 26 with TD3's tau (the paper
 # gives no value). The HER code's tau 0.05 at that rate made the targets trail by ~40 updates and stalled
 # PickAndPlace (docs/presets.md, "the stall, each suspect measured alone").
-# agent.random_eps: 0.0 is Algorithm 1, line 12: Gaussian exploration noise only, no uniformly random actions
-# (the HER code's 0.3 is not used; on Push seeds 0-2 the two were within the seed spread).
+# agent.random_eps: 0.3, the HER code's uniformly random actions beside Gaussian noise (Algorithm 1, line 12 writes
+# Gaussian noise only): the 5-seed PickAndPlace screen found it higher in final success over epochs 28-30,
+# +0.089 [+0.021, +0.157] against random_eps 0 (docs/presets.md, "The 5-seed screen").
 algo: td3_caher
 agent:
   learner: td3
-  random_eps: 0.0
+  random_eps: 0.3
   tau: 0.005
 replay:
   her: true

@@ -11,3 +11,5 @@ algo: td3_caher_bc
 actor:
   bc_weight: 10.0
   bc_qfilter: true
+agent:
+  random_eps: 0.0  # Gaussian exploration only, as its comment says (td3_caher has 0.3)

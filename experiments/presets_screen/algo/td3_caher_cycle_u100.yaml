@@ -6,6 +6,7 @@ defaults:
   - _self_
 algo: td3_caher_cycle_u100
 agent:
+  random_eps: 0.0  # the td3_caher base it was screened on (td3_caher.yaml had 0.0 then)
   target_update: cycle
   tau: 0.05
 train:

@@ -7,4 +7,5 @@ algo: td3_caher_per_part
 caher:
   ranking: per_part
 agent:
+  random_eps: 0.0  # the td3_caher base it was screened on (td3_caher.yaml had 0.0 then)
   tau: 0.05

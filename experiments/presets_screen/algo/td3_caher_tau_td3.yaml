@@ -5,4 +5,5 @@ defaults:
   - _self_
 algo: td3_caher_tau_td3
 agent:
+  random_eps: 0.0  # the td3_caher base it was screened on (td3_caher.yaml had 0.0 then)
   tau: 0.005

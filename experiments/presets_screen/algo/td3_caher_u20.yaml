@@ -7,3 +7,5 @@ defaults:
 algo: td3_caher_u20
 train:
   updates_per_cycle: 20
+agent:
+  random_eps: 0.0  # the td3_caher base it was screened on (td3_caher.yaml had 0.0 then)

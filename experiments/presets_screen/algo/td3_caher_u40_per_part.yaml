@@ -10,3 +10,5 @@ train:
   updates_per_cycle: 40
 caher:
   ranking: per_part
+agent:
+  random_eps: 0.0  # the td3_caher base it was screened on (td3_caher.yaml had 0.0 then)
