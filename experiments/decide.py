@@ -262,8 +262,7 @@ def stale(cells: dict[identity.Cell, Growth], o: dict, df) -> list[str]:
     prof = sweep_plan.load_yaml("profile", o["profile"])
     out = []
     for c in cells.values():
-        ov = (*sweep_plan.search_path(), *overrides_of(c.cell), f"train.epochs={prof['epochs'][c.cell.task]}",
-              f"train.eval_episodes={prof['eval_episodes']}", *prof.get("overrides", []))
+        ov = (*sweep_plan.search_path(), *overrides_of(c.cell), *sweep_plan.profile_overrides(prof, c.cell.task))
         cfg = sweep_plan.composed(ov)
         runs = df[df["cell"] == c.key][["seed", "config_digest"]].dropna().drop_duplicates()
         if any(identity.config_digest(dataclasses.replace(cfg, seed=int(seed))) != digest

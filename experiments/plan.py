@@ -240,14 +240,25 @@ def plan_runs(experiments: list[str], profile_name: str, runs_dir: str | Path, d
         if tasks is not None and task not in tasks:
             continue
         epochs = int(profile["epochs"][task])
-        prof = [f"train.epochs={epochs}", f"train.eval_episodes={profile['eval_episodes']}", *profile.get("overrides", [])]
+        prof = profile_overrides(profile, task)
         r = Run(cell=key, seed=int(seed), overrides=[*ov, *prof], epochs=epochs, algo=algo, impl=str(impl),
                 experiments=sorted(member[key]))
-        r.run_dir = Path(runs_dir) / profile_name / key.replace(":", "-") / f"s{seed}"
+        r.run_dir = run_dir_of(runs_dir, profile_name, key, int(seed))
         runs.append(r)
     for r in runs:
         classify(r, data_dir)
     return runs
+
+
+def profile_overrides(profile: dict, task: str) -> list[str]:
+    """What a profile adds to a cell's overrides on ``task``: its epochs there, its eval episodes, its overrides."""
+    return [f"train.epochs={int(profile['epochs'][task])}", f"train.eval_episodes={profile['eval_episodes']}",
+            *profile.get("overrides", [])]
+
+
+def run_dir_of(runs_dir: str | Path, profile_name: str, cell: str, seed: int) -> Path:
+    """A sweep's run dir of a cell's seed: ``<runs_dir>/<profile>/<cell>/s<seed>`` (``:`` written as ``-``)."""
+    return Path(runs_dir) / profile_name / cell.replace(":", "-") / f"s{seed}"
 
 
 def classify(r: Run, data_dir: str | None = None) -> None:
@@ -269,8 +280,8 @@ def classify(r: Run, data_dir: str | None = None) -> None:
         w, h = flatten(want), flatten(have)
         diff = sorted(k for k in w.keys() | h.keys() if w.get(k) != h.get(k))
         r.state, r.why = "changed", ", ".join(diff[:4]) + (" ..." if len(diff) > 4 else "")
-    elif started_for != r.epochs and length_bound(r.config()):  # its epochs would differ from a run of r.epochs
-        r.state, r.why = "changed", f"train.epochs {started_for} -> {r.epochs}: {length_bound(r.config())}"
+    elif started_for != r.epochs and (bound := length_bound(r.config())):  # its epochs differ from a run of r.epochs
+        r.state, r.why = "changed", f"train.epochs {started_for} -> {r.epochs}: {bound}"
     elif st.get("status") == "FAILED":
         r.state, r.why = "restart", st.get("reason", "failed")
     elif st.get("status") == "FINISHED" and r.done_epochs >= r.epochs:
@@ -331,8 +342,6 @@ def mark_committed(runs: list[Run], paths: str, profile_name: str) -> None:
             r.state = "committed"
 
 
-
-
 def mark_extensions(runs: list[Run], runs_dir: str | Path, source_profile: str) -> None:
     """Runs with nothing in their run dir (state ``start``) whose run under the profile ``source_profile``
     (``<runs_dir>/<source_profile>/<cell>/s<seed>``) is the same run (config and seed; caher.identity.VOLATILE
@@ -343,10 +352,10 @@ def mark_extensions(runs: list[Run], runs_dir: str | Path, source_profile: str) 
     for r in runs:
         if r.state != "start":
             continue
-        if length_bound(r.config()):
-            r.why = f"not extended: {length_bound(r.config())}"
+        if bound := length_bound(r.config()):
+            r.why = f"not extended: {bound}"
             continue
-        src = Path(runs_dir) / source_profile / r.cell.replace(":", "-") / f"s{r.seed}"
+        src = run_dir_of(runs_dir, source_profile, r.cell, r.seed)
         other = dataclasses.replace(r, run_dir=src)
         classify(other)
         finished = (src / STATUS_FILE).is_file() and json.loads((src / STATUS_FILE).read_text()).get("status") == "FINISHED"
