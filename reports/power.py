@@ -159,6 +159,7 @@ def _answer_probability(design: Design, mean: float, sd: float, s: np.ndarray, t
     return up(th + a + w) + down(-th - b - w)  # lo > θ or hi < −θ (disjoint when the spans are >= 0)
 
 
+@lru_cache(maxsize=1 << 16)  # a pure function of frozen values; seeds_needed searches n linearly, claim after claim
 def power(design: Design, n: int, cfg: StatsConfig | None = None) -> float:
     """P(the rule, on n seeds a side, gives ``design.answer``), analytic (the module's docstring)."""
     cfg = replace(cfg or StatsConfig(), ci=1 - design.alpha)

@@ -121,9 +121,16 @@ class Context:
             return f"make {MAKE_TARGET[experiment]} PROFILE={self.profile}"
         return f"caher-sweep {experiment} profile={self.profile}"
 
+    _floors: dict = field(default_factory=dict, init=False, repr=False, compare=False)
+
     def floor_raw(self, c: Curves, task: str) -> tuple[np.ndarray | None, str]:
-        """(seeds x epochs) success of the zero action on ``c``'s eval episodes, and its source."""
-        return floor_lib.per_epoch(self.floor, task, c.eval_episodes, c.seeds, c.epochs)
+        """(seeds x epochs) success of the zero action on ``c``'s eval episodes, and its source (looked up once
+        per task, eval-episode count, seeds and epochs: every claim reads it, and the floor table is fixed)."""
+        key = (task, c.eval_episodes, tuple(c.seeds), tuple(c.epochs))
+        if key not in self._floors:
+            self._floors[key] = floor_lib.per_epoch(self.floor, task, c.eval_episodes, c.seeds, c.epochs)
+        raw, source = self._floors[key]
+        return (None if raw is None else raw.copy()), source
 
     def chance(self, c: Curves, task: str) -> Chance:
         """Each seed's final success minus the floor's final success on the same seed's eval episodes, paired

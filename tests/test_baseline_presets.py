@@ -97,6 +97,19 @@ def test_the_committed_baseline_runs_keep_their_config_digests(tmp_path):
     assert checked >= 5 * 10, checked  # both tables' baseline cells, 5 seeds each
 
 
+def test_the_td3_caher_runs_trained_again_are_todays_preset_and_the_committed_ones_are_not(tmp_path):
+    """reports/results/verdicts-td3_caher holds Tables 1-2's td3_caher cells trained under today's preset: each
+    composes, today, to the run it was; the same cells' runs in reports/results/verdicts (random_eps 0) do not."""
+    again = committed_digests(ROOT / "reports" / "results" / "verdicts-td3_caher")
+    old = committed_digests()
+    runs = [r for r in plan.plan_runs(["table1", "table2"], "verdicts", tmp_path) if r.algo == "td3_caher"]
+    assert len(runs) == 4 * 5
+    for r in runs:
+        digest = config_digest(r.config())
+        assert again[(r.cell, r.seed)] == digest, r.key
+        assert old[(r.cell, r.seed)] != digest, r.key
+
+
 @pytest.fixture
 def screen_dir(monkeypatch):
     monkeypatch.setattr(plan, "HERE", SCREEN)

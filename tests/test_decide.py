@@ -23,6 +23,13 @@ def committed(tmp_path_factory):
     return d
 
 
+@pytest.fixture(scope="module")
+def first_look(committed):
+    """(tidy table, per-run table, the first look of every claim) of the committed folder: decide.look is pure."""
+    df, per_run = decide.load(committed)
+    return df, per_run, decide.look(df, per_run, {}, max_n=20, alpha=0.05)
+
+
 def test_a_cell_key_and_its_one_cell_experiment_agree():
     from caher.identity import cell_key
     from experiments.train import compose
@@ -37,18 +44,16 @@ def test_a_cell_key_and_its_one_cell_experiment_agree():
         assert cell_key(compose(ov)) == key  # the grid it writes trains the cell it was given
 
 
-def test_the_first_look_is_the_committed_runs_and_a_rerun_takes_no_new_look(committed):
-    df, per_run = decide.load(committed)
-    read = decide.look(df, per_run, {}, max_n=20, alpha=0.05)
+def test_the_first_look_is_the_committed_runs_and_a_rerun_takes_no_new_look(first_look):
+    df, per_run, read = first_look
     looked = {k: s for k, (_, s) in read.items() if s.looks}
     assert looked and all(s.looks == [5] and 0 < s.spent < 0.025 for s in looked.values())
     again = decide.look(df, per_run, {k: s for k, (_, s) in read.items()}, max_n=20, alpha=0.05)
     assert all(again[k][1].looks == s.looks and again[k][1].spent == s.spent for k, s in looked.items())
 
 
-def test_the_plan_stays_in_the_caps_and_says_why_a_claim_is_left(committed, capsys):
-    df, per_run = decide.load(committed)
-    read = decide.look(df, per_run, {}, max_n=20, alpha=0.05)
+def test_the_plan_stays_in_the_caps_and_says_why_a_claim_is_left(first_look, capsys):
+    read = first_look[2]
     cells, lines = decide.plan(read, max_n=20, budget_min=600.0, batch=5)
     assert all(c.want <= 20 and c.want - c.have <= 5 for c in cells.values())
     assert cells and all(type(k) is Cell and c.cell == k and c.key == str(k) for k, c in cells.items())
@@ -59,9 +64,8 @@ def test_the_plan_stays_in_the_caps_and_says_why_a_claim_is_left(committed, caps
     assert "core-hours" in capsys.readouterr().out
 
 
-def test_algos_holds_back_every_claim_that_reads_another_method(committed):
-    df, per_run = decide.load(committed)
-    read = decide.look(df, per_run, {}, max_n=20, alpha=0.05)
+def test_algos_holds_back_every_claim_that_reads_another_method(first_look):
+    read = first_look[2]
     everything, _ = decide.plan(read, max_n=20, budget_min=1e9, batch=5)
     assert {c.algo for c in everything} - {"td3_caher"}  # unrestricted, some batch grows another method's cells
     cells, lines = decide.plan(read, max_n=20, budget_min=1e9, batch=5, algos=frozenset({"td3_caher"}))
