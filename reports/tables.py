@@ -113,6 +113,7 @@ class Context:
     profile: str = "PROFILE"
     floor: pd.DataFrame | None = None
     plateau: pd.DataFrame | None = None  # tidy rows of Tables 1-2's methods run to their plateau (profile plateau)
+    _floors: dict = field(default_factory=dict, init=False, repr=False, compare=False)  # floor_raw's lookups
 
     def make(self, experiment: str) -> str:
         """The command that makes an experiment's runs: the make target in a checkout (a Makefile that has it in
@@ -120,8 +121,6 @@ class Context:
         if in_checkout():
             return f"make {MAKE_TARGET[experiment]} PROFILE={self.profile}"
         return f"caher-sweep {experiment} profile={self.profile}"
-
-    _floors: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def floor_raw(self, c: Curves, task: str) -> tuple[np.ndarray | None, str]:
         """(seeds x epochs) success of the zero action on ``c``'s eval episodes, and its source (looked up once
