@@ -99,13 +99,17 @@ $(STAMP): pyproject.toml Makefile
 	@echo "rendering clips (caher-report render, caher-report clips) needs the system package libosmesa6 (apt-get install libosmesa6), EGL or a display"
 	touch $(STAMP)
 
+# One pytest worker per core, at most 4 (pytest-xdist; each worker imports torch and the envs anew), a test file's
+# tests in one worker, so that a module's shared fixtures are built once. One core: the tests run in this process.
+TEST_WORKERS := $(shell n=$(NPROC); [ "$$n" -gt 4 ] && n=4; [ "$$n" -gt 1 ] && echo "-n $$n --dist loadfile" || echo "-p no:xdist")
+
 # The SLURM tests are a step of their own (make test-slurm, .ci/run); the load test runs by hand (pytest -m load).
 test: setup
-	$(BIN)/python -m pytest -q -m "not slurm"
+	$(BIN)/python -m pytest -q -m "not slurm" $(TEST_WORKERS)
 
 # The tests marked fast (pyproject.toml): every module's pure parts, no training run.
 test-fast: setup
-	$(BIN)/python -m pytest -q -m fast
+	$(BIN)/python -m pytest -q -m fast $(TEST_WORKERS)
 
 # caher-sweep launcher=slurm through a real one-node SLURM cluster (tests/cluster/slurm-up, started and stopped by
 # the tests), with the PostgreSQL-backed tracking server as the store; skipped where the packages are missing.

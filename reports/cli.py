@@ -58,6 +58,9 @@ def parser() -> argparse.ArgumentParser:
                         "profile=plateau): a column of their best EMA beside the budgeted runs' in Tables 1-2")
     e = sub.add_parser("export", parents=[store], help="write the tidy per-(run, epoch) table as CSV")
     e.add_argument("-o", "--output", required=True, help="CSV path")
+    e.add_argument("--from", dest="from_csv", metavar="CSV", nargs="+",
+                   help="tidy CSVs or folders holding runs.csv instead of a store: their runs replace -o's runs of the "
+                        "same cells and seeds (runs trained again, e.g. under a changed preset) and the rest stay")
     e.add_argument("--unfinished", action="store_true",
                    help="also the runs not finished (RUNNING, KILLED, FAILED) with the epochs they logged, their "
                         "status column saying so: build and committed= still take FINISHED runs only")
@@ -213,9 +216,9 @@ def _build(args) -> None:
 
 
 def _export(args) -> None:
-    if not args.profile:
-        raise ReportError("export needs --profile")
-    print(export(args.profile, _uri(args), args.output, args.experiment, args.unfinished, args.replace))
+    if not args.profile and not args.from_csv:
+        raise ReportError("export needs --profile (a store's runs) or --from CSV... (tidy CSVs' runs)")
+    print(export(args.profile, _uri(args), args.output, args.experiment, args.unfinished, args.replace, args.from_csv))
 
 
 def _trajectories(args) -> None:

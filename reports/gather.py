@@ -108,12 +108,20 @@ def in_experiment(df: pd.DataFrame, name: str) -> pd.Series:
     return df["experiments"].str.split(",").apply(lambda xs: name in [x.strip() for x in xs])
 
 
-def export(profile: str, uri: str, out: str | Path, experiment: str | None = None, unfinished: bool = False,
-           replace: bool = False) -> str:
+def export(profile: str | None, uri: str, out: str | Path, experiment: str | None = None, unfinished: bool = False,
+           replace: bool = False, from_csv: list[str] | None = None) -> str:
     """``caher-report export``: this store's runs of ``profile`` (of the grid ``experiment`` only; finished ones
     unless ``unfinished``) written to the tidy CSV ``out``, with the runs the CSV held that this store lacks
-    (:func:`merge_export`) unless ``replace``. Returns what it wrote, in words."""
-    df, info = gather(profile, uri, unfinished=unfinished)
+    (:func:`merge_export`) unless ``replace``. With ``from_csv`` (tidy CSVs or results folders) their runs'
+    union stands in for the store: runs trained again elsewhere replace, by the same rule, a committed CSV's
+    runs of their cells and seeds. Returns what it wrote, in words."""
+    if from_csv:
+        df, skipped = read_union(csv_files(from_csv), finished=not unfinished)
+        if profile:
+            df = df[df["profile"] == profile]
+        info = {"skipped": skipped}
+    else:
+        df, info = gather(profile, uri, unfinished=unfinished)
     if experiment:
         grids = sorted({g for v in df["experiments"] for g in str(v).split(",") if g})
         df = df[in_experiment(df, experiment)]

@@ -387,6 +387,30 @@ def test_export_over_a_csv_keeps_the_runs_of_an_earlier_machine_that_the_store_l
     assert set(pd.read_csv(csv)["run_id"]) == set(ours["run_id"])
 
 
+def test_export_from_csvs_swaps_in_the_runs_trained_again_and_keeps_the_rest(store, tmp_path, capsys):
+    # a cell's seeds trained again (a changed preset) into a staging folder, then swapped into the committed CSV
+    uri, _, _ = store
+    committed = tmp_path / "verdicts" / "ratio" / "runs.csv"
+    assert main(["export", "--profile", PROFILE, "--tracking-uri", uri, "--experiment", "ratio", "-o", str(committed)]) == 0
+    ours = pd.read_csv(committed)
+    first = ours.groupby("run_id").first().iloc[0]
+    again = ours[(ours["cell"] == first["cell"]) & (ours["seed"] == first["seed"])].assign(run_id="trained-again",
+                                                                                           success=0.5)
+    other = again.assign(run_id="other-grid", experiments="lambda", cell="td3_caher/pick_and_place/high/n2000/r1:1/l5")
+    staging = tmp_path / "staging" / "ratio" / "runs.csv"
+    staging.parent.mkdir(parents=True)
+    pd.concat([again, other]).to_csv(staging, index=False)
+    capsys.readouterr()
+    assert main(["export", "--from", str(tmp_path / "staging"), "--experiment", "ratio", "-o", str(committed)]) == 0
+    merged = pd.read_csv(committed)
+    assert set(merged["run_id"]) == set(ours["run_id"]) - {first.name} | {"trained-again"}
+    assert (merged[merged["run_id"] == "trained-again"]["success"] == 0.5).all()
+    kept = merged[merged["run_id"] != "trained-again"].reset_index(drop=True)
+    assert kept.equals(ours[ours["run_id"] != first.name].reset_index(drop=True)[kept.columns])
+    err = _one_line_error(capsys, ["export", "-o", str(tmp_path / "x.csv")])
+    assert "--profile" in err and "--from" in err and not (tmp_path / "x.csv").exists()
+
+
 def test_from_csv_and_trajectories_gives_the_same_report(built, store, tmp_path):
     uri, _, floor = store
     d = tmp_path / "csv"

@@ -135,7 +135,8 @@ def test_the_hints_carry_the_users_own_folders_and_work_from_another_folder(tmp_
     monkeypatch.chdir(elsewhere)
     sweep.run_sweep([*words[1:]])  # the hint, copied into another folder
     out = capsys.readouterr().out
-    assert f"run dirs: {work / 'myruns'}/tiny/<cell>/s<seed>" in out and f"demo set in {work / 'mydata'}" in out, out
+    flat = " ".join(out.split())  # the plan wraps a line that holds a long path
+    assert f"run dirs: {work / 'myruns'}/tiny/<cell>/s<seed>" in flat and f"demo set in {work / 'mydata'}" in flat, out
     report = next(line for line in out.splitlines() if line.startswith("  report: "))
     mine = work / "myruns" / "tiny" / "runs.csv"
     assert report.startswith(f"  report: caher-report export --profile tiny --tracking-uri sqlite:///{work}/my.db -o {mine} "
