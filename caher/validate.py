@@ -21,7 +21,6 @@ import urllib.request
 from pathlib import Path
 from urllib.parse import urlsplit
 
-from .buffers import parse_ratio
 from .config import Config
 from .identity import RESUMABLE
 from .options import did_you_mean
@@ -34,6 +33,8 @@ def _num(x) -> bool:
 
 def validate(cfg: Config) -> None:
     """Raise ``ValueError`` (one line naming the fix) for the first value the method cannot run with."""
+    from .buffers import parse_ratio  # torch loads here: a command line that does not compose is refused without it
+
     parse_ratio(cfg.demos.ratio)  # its own one-line message: "demos.ratio='a:b' is not of the form ..."
     if cfg.seed < 0:  # numpy's seeding would refuse it only after the demo sets are built
         raise ValueError(f"seed={cfg.seed} is negative: use a whole number >= 0, e.g. seed=0")

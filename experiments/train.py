@@ -21,8 +21,6 @@ import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
-import baselines.ddpgfd  # noqa: F401  (impl=ddpgfd joins the registry, caher.algos.IMPLS)
-import baselines.gail  # noqa: F401  (impl=gail)
 from caher.config import Config, register
 # the keys a resumed run may change, and the old behaviour of keys a saved config predates
 from caher.identity import CONFIG_FILE, HYDRA_DIR, LEGACY_DEFAULTS, RESUMABLE
@@ -152,6 +150,7 @@ def app(cfg: DictConfig) -> float:
     from caher.trainer import Trainer, seed_runs
     from caher.validate import check_hardware, check_tracking, validate
 
+    join_baselines()
     try:
         config, run_dir, resume = resolve(cfg)
         validate(config)
@@ -178,7 +177,16 @@ def compose_dict(overrides: list[str] | tuple[str, ...] = ()) -> DictConfig:
 
     register()
     with initialize_config_module(config_module="experiments.conf", version_base="1.3"):
-        return hydra_compose(config_name="config", overrides=list(overrides))
+        cfg = hydra_compose(config_name="config", overrides=list(overrides))
+    join_baselines()
+    return cfg
+
+
+def join_baselines() -> None:
+    """impl=ddpgfd and impl=gail join the registry (caher.algos.IMPLS) once a command line has composed: they
+    import torch, which a refused command line (a typo) never needs."""
+    import baselines.ddpgfd  # noqa: F401
+    import baselines.gail  # noqa: F401
 
 
 def compose(overrides: list[str] | tuple[str, ...] = ()) -> Config:
