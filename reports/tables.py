@@ -287,12 +287,13 @@ def _esc(s) -> str:
 
 
 def _cell(v) -> str:
-    """'0.83 (0.82–0.84)' -> value, range below in small type; 'above: +0.7 [..]' -> interval below."""
+    """'0.83 (0.82–0.84)' -> value, range below in small type ('(5 × 30; slope ..)' a line each part); 'above: +0.7
+    [..]' -> interval below."""
     v = str(v)
     for sep in (" (", " ["):
         if sep in v and v.endswith(")" if sep == " (" else "]") and (v[0].isdigit() or v[0] in "–+-"):
             a, b = v.split(sep, 1)
-            return f"{_esc(a)}<br><small>{_esc(sep.strip() + b)}</small>"
+            return f"{_esc(a)}<br><small>{_esc(sep.strip() + b).replace('; ', ';<br>')}</small>"  # a line a part
     if v.startswith(("above: ", "at chance: ", "not shown above: ")):
         a, b = v.split(": ", 1)
         return f"{_esc(a)}<br><small>{_esc(b)}</small>"

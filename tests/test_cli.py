@@ -78,9 +78,10 @@ def test_the_plan_says_seeds_in_words_the_demo_sets_it_builds_first_and_where_th
     out = capsys.readouterr().out
     assert "10 runs = 10 cells x 1 seed;" in out and "10 runs to train in 10 processes: one run each" in out
     assert re.search(r"\d+ at a time, launcher local: about [\d.]+ (s|min|h|days) for 10 runs", out), out
-    built = re.search(r"first builds 2 demo sets in (\S+):\s+(.*?)\n  run dirs", out, re.S)
+    flat = " ".join(out.split())  # the plan wraps a line that holds a long path
+    built = re.search(r"first builds 2 demo sets in (\S+): (.*?) run dirs", flat)
     assert built and built.group(1) == str(data), out
-    assert set(built.group(2).replace("\n", " ").replace(",", " ").split()) == {
+    assert set(built.group(2).replace(",", " ").split()) == {
         "demos/smoke/push-high-20.npz", "demos/smoke/pick_and_place-high-20.npz"}
     assert "report: " in out and "reports/out/smoke/index.html" in out
     assert f"MLflow: experiment caher-smoke in sqlite:///{Path.cwd() / 'mlruns.db'}" in out
@@ -190,7 +191,7 @@ def test_a_smoke_sweep_from_a_folder_outside_the_checkout_with_relative_paths(tm
                     "tracking_uri=sqlite:///store.db", cwd=work, timeout=600)
     assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
     assert "2 of 2 runs ended well" in p.stdout, p.stdout[-2000:]
-    assert f"first builds 2 demo sets in {work / 'mydata'}" in p.stdout
+    assert f"first builds 2 demo sets in {work / 'mydata'}" in " ".join(p.stdout.split())  # joined: the plan wraps
     assert sorted(f.name for f in (work / "mydata/demos/smoke").iterdir()) == ["pick_and_place-high-20.npz", "push-high-20.npz"]
     assert not [n for n in ("mydata", "myruns", "store.db") if (ROOT / n).exists()]  # nothing in the checkout
     cells = ["td3_caher/push/high/n2000/r1:1/l1", "td3_caher/pick_and_place/high/n2000/r1:1/l1"]
