@@ -248,7 +248,7 @@ def test_caher_train_refuses_bad_input_before_the_run_dir_in_one_line(tmp_path, 
 @pytest.mark.fast
 def test_a_command_line_that_does_not_compose_is_refused_without_loading_torch(run_python):
     # a typo is answered at start-up, not after torch's import (seconds); a composed one gets the registry's impls
-    probe = ("import sys\nfrom experiments.train import compose_dict, main\nsys.argv = ['caher-train', {arg!r}]\n"
+    probe = ("import sys\nfrom experiments.train import main\nsys.argv = ['caher-train', {arg!r}]\n"
              "try:\n    main()\nexcept SystemExit as e:\n    print('exit', e.code)\n"
              "print('torch', 'torch' in sys.modules)\n")
     p = run_python("-c", probe.format(arg="seeed=3"), timeout=300)
